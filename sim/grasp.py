@@ -39,8 +39,12 @@ APPROACH_PRELOAD_MM = 0.3
 """The guarded approach stops this far past first touch of the palm pads."""
 BASE_GAIN = 1.0
 """Position gain of the actuator's loop at each finger base (Bullet motor units)."""
-FLEXURE_GAIN = 0.3
-"""Position gain of the flexures: softer than the actuator, so links settle on contact."""
+FLEXURE_GAIN = 1.0
+"""Position gain of the flexures: they carry a blocked link's load back to the actuator."""
+PRESS_MM = 10.0
+"""Once stalled the actuator keeps pushing: its command runs on this far past the end of the
+stroke, so the fingers squeeze the member as the motor's torque limit allows (the stall
+force) instead of resting where they touched."""
 READ_STEPS = 4
 """The pads are read as the mean contact force over the last steps of the hold (the
 firmware averages its ADC samples over ~30 ms)."""
@@ -227,12 +231,13 @@ class GraspWorld:
                     stalled_at, stroke_stall = step, stroke  # full stroke: nothing held
             if stalled_at is not None and step - stalled_at >= settle_steps:
                 break
-            target = self._open_rad + stroke_cmd * self._angle_per_mm
+            drive = stroke_cmd if stalled_at is None else a.stroke + PRESS_MM
+            target = self._open_rad + drive * self._angle_per_mm
             moving = stalled_at is None and stroke_cmd < a.stroke
             ff_velocity = a.speed * self._angle_per_mm if moving else 0.0
             # Bullet's implicit joint motors: the actuator drives the bases (torque-limited at
             # stall) and curls the flexures (each yields at its flexure torque).
-            curl = stroke_cmd * curl_per_mm
+            curl = drive * curl_per_mm
             pb.setJointMotorControlArray(
                 body,
                 joints,

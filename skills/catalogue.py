@@ -88,6 +88,15 @@ class Member:
         n = self.family.symmetry_order
         return () if n is None else tuple(360.0 * k / n for k in range(n))
 
+    def aoa_error_deg(self, aoa_deg: float, truth_deg: float) -> float:
+        """How far ``aoa_deg`` is from ``truth_deg``, up to the section's symmetry (degrees)."""
+        n = self.family.symmetry_order
+        if n is None:
+            return 0.0
+        period = 360.0 / n
+        d = (aoa_deg - truth_deg) % period
+        return float(min(d, period - d))
+
     def canonical_aoa(self, aoa_deg: float | np.ndarray) -> Any:
         """The representative of ``aoa_deg``'s symmetry orbit, in [0, 360/order) wrapped.
 

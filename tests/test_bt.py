@@ -63,9 +63,8 @@ def test_subtree_recognises_members_in_the_simulator(
     assert 1 <= out["grasps"] == len(out["history"]) <= 8
     assert gripper.holding  # the recognised member is held
     truth = catalogue.member(member_id)
-    assert truth.canonical_aoa(out["aoa_deg"]) == pytest.approx(
-        truth.canonical_aoa(gripper.aoa_deg)
-    )
+    # A small model (set 1, 4 grasps per pair) places the AoA within one 10-degree step.
+    assert truth.aoa_error_deg(out["aoa_deg"], gripper.aoa_deg) <= 10.0
 
 
 def _frame(model: TactileModel, fill: float = 0.0) -> Observation:

@@ -94,6 +94,22 @@ def test_canonical_aoa(catalogue: Catalogue, member_id: str, aoa: float, canonic
     assert m.canonical_aoa(aoa) == pytest.approx(canonical)
 
 
+@pytest.mark.parametrize(
+    ("member_id", "aoa", "truth", "error"),
+    [
+        ("L50x50x5", 170.0, -170.0, 20.0),  # across the wrap
+        ("L50x50x5", 90.0, -90.0, 180.0),  # an angle has no symmetry
+        ("IPE80", 10.0, -170.0, 0.0),  # half a turn maps an I-beam onto itself
+        ("SHS50x50x4", 85.0, 0.0, 5.0),
+        ("CHS48.3x3.2", 130.0, 0.0, 0.0),
+    ],
+)
+def test_aoa_error_respects_symmetry(
+    catalogue: Catalogue, member_id: str, aoa: float, truth: float, error: float
+) -> None:
+    assert catalogue.member(member_id).aoa_error_deg(aoa, truth) == pytest.approx(error)
+
+
 def test_symmetric_aoas_share_contact_geometry(catalogue: Catalogue) -> None:
     for m in catalogue.members.values():
         for rot in m.symmetry_deg:

@@ -28,7 +28,7 @@ actuator:
   # finger bends as it closes). A link that meets the member stops; the flexures deflect.
   stroke: 85
   open_angle: -30      # finger base angle at zero stroke (negative: splayed outwards)
-  closed_angle: 25
+  closed_angle: 60
   curl_per_joint: 24
   speed: 170           # mm/s of stroke while closing (sim speed-up; the real one is 20 mm/s)
   stall_torque: 1.2    # N*m at each finger base when the actuator stalls (~ 60 N push)
