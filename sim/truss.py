@@ -33,6 +33,9 @@ class TrussMember:
     member: Member
     start: NDArray[np.float64]
     end: NDArray[np.float64]
+    roll_deg: float = 0.0
+    """How the section is turned about the axis from the frame's AoA 0: a gripper
+    approaching at frame angle ``a`` meets the section at AoA ``a - roll_deg``."""
 
     @property
     def axis(self) -> NDArray[np.float64]:
@@ -55,12 +58,44 @@ class TrussMember:
     def point(self, t: float) -> NDArray[np.float64]:
         return np.asarray(self.start + t * (self.end - self.start))
 
+    def section_frame(self) -> NDArray[np.float64]:
+        """The frame of the section's own axes (the frame turned by ``roll_deg``)."""
+        return np.asarray(self.frame() @ _rot_z(self.roll_deg))
+
+    def approach(self, angle_deg: float) -> NDArray[np.float64]:
+        """The right-handed frame of a gripper approaching at frame angle ``angle_deg``:
+        columns across, approach (from the member towards the palm) and the member axis."""
+        f = self.frame()
+        a = np.deg2rad(angle_deg)
+        y = np.cos(a) * f[:, 1] - np.sin(a) * f[:, 0]
+        return np.column_stack([np.cross(y, f[:, 2]), y, f[:, 2]])
+
+    def section_aoa(self, angle_deg: float) -> float:
+        """The AoA to the section of an approach at frame angle ``angle_deg``."""
+        return float(wrap_aoa(angle_deg - self.roll_deg))
+
+
+def _rot_z(deg: float) -> NDArray[np.float64]:
+    c, s = np.cos(np.deg2rad(deg)), np.sin(np.deg2rad(deg))
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
 
 @dataclass(frozen=True)
 class Tower:
     id: str
     members: tuple[TrussMember, ...]
     sha256: str
+
+
+KINDS = ("legs", "horizontals", "diagonals")
+
+
+def _per_level(catalogue: Catalogue, spec: Any, levels: int, kind: str) -> list[Member]:
+    """One member per level from a name (every level) or a list of ``levels`` names."""
+    names = [spec] * levels if isinstance(spec, str) else list(spec)
+    if len(names) != levels:
+        raise ValueError(f"{kind}: give one member or a list of {levels}, got {len(names)}")
+    return [catalogue.member(str(n)) for n in names]
 
 
 def load_tower(catalogue: Catalogue, path: str | Path | None = None) -> Tower:
@@ -77,9 +112,12 @@ def load_tower(catalogue: Catalogue, path: str | Path | None = None) -> Tower:
     try:
         base, top, height = float(doc["base_width"]), float(doc["top_width"]), float(doc["height"])
         levels = int(doc["levels"])
-        kinds = {k: catalogue.member(str(doc[k])) for k in ("legs", "horizontals", "diagonals")}
-    except (KeyError, TypeError, ValueError) as e:
+        kinds = {k: _per_level(catalogue, doc[k], levels, k) for k in KINDS}
+        rolls = {k: float(v) for k, v in (doc.get("roll_deg") or {}).items()}
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
         raise TowerDescriptionError(f"{source}: {e}") from None
+    if set(rolls) - set(KINDS):
+        raise TowerDescriptionError(f"{source}: roll_deg takes {list(KINDS)}")
     if min(base, top, height) <= 0 or levels < 1:
         raise TowerDescriptionError(f"{source}: widths, height and levels must be positive")
     corners = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=np.float64) / 2
@@ -90,22 +128,25 @@ def load_tower(catalogue: Catalogue, path: str | Path | None = None) -> Tower:
 
     zs = np.linspace(0.0, height, levels + 1)
     rings = [ring(z) for z in zs]
+    leg, hor, dia = (rolls.get(k, 0.0) for k in KINDS)
     out: list[TrussMember] = []
     for i in range(4):
-        out.append(TrussMember(f"leg{i}", kinds["legs"], rings[0][i], rings[-1][i]))
+        out.append(TrussMember(f"leg{i}", kinds["legs"][0], rings[0][i], rings[-1][i], leg))
     for lv, r in enumerate(rings[1:], start=1):
+        m = kinds["horizontals"][lv - 1]
         for i in range(4):
-            out.append(TrussMember(f"h{lv}.{i}", kinds["horizontals"], r[i], r[(i + 1) % 4]))
+            out.append(TrussMember(f"h{lv}.{i}", m, r[i], r[(i + 1) % 4], hor))
     for lv in range(levels):
         lo, hi = rings[lv], rings[lv + 1]
+        m = kinds["diagonals"][lv]
         for i in range(4):
             j = (i + 1) % 4
-            out.append(TrussMember(f"d{lv}.{i}a", kinds["diagonals"], lo[i], hi[j]))
-            out.append(TrussMember(f"d{lv}.{i}b", kinds["diagonals"], lo[j], hi[i]))
+            out.append(TrussMember(f"d{lv}.{i}a", m, lo[i], hi[j], dia))
+            out.append(TrussMember(f"d{lv}.{i}b", m, lo[j], hi[i], dia))
     return Tower(str(doc.get("id", "tower")), tuple(out), hashlib.sha256(text.encode()).hexdigest())
 
 
-def _orientation(frame: NDArray[np.float64]) -> list[float]:
+def quaternion(frame: NDArray[np.float64]) -> list[float]:
     """A quaternion (x, y, z, w) for a rotation matrix."""
     m = frame
     w = np.sqrt(max(0.0, 1.0 + m[0, 0] + m[1, 1] + m[2, 2])) / 2
@@ -138,7 +179,12 @@ class TrussWorld:
             )
             mid = (tm.start + tm.end) / 2
             body = pb.createMultiBody(
-                0.0, col, -1, mid.tolist(), _orientation(tm.frame()), physicsClientId=self.client
+                0.0,
+                col,
+                -1,
+                mid.tolist(),
+                quaternion(tm.section_frame()),
+                physicsClientId=self.client,
             )
             self.bodies.append(int(body))
         half = [v / 2 for v in GRIPPER_ENVELOPE_M]
@@ -158,19 +204,15 @@ class TrussWorld:
         """The AoAs at which the gripper, closing on member ``index`` at ``t`` along it,
         would hit another member (within ``clearance_m``)."""
         tm = self.tower.members[index]
-        frame = tm.frame()
         centre = tm.point(t)
         reach = tm.member.section.bounding_radius_mm * MM
         blocked = []
         for aoa in aoa_grid(step_deg):
-            a = np.deg2rad(aoa)
-            approach = np.cos(a) * frame[:, 1] - np.sin(a) * frame[:, 0]  # AoA 0 is +y
-            across = np.cross(frame[:, 2], approach)
+            rot = tm.approach(aoa)
             # The envelope sits on the approach side, reaching back past the member.
-            pos = centre + approach * (GRIPPER_ENVELOPE_M[1] / 2 - reach)
-            rot = np.column_stack([across, approach, frame[:, 2]])
+            pos = centre + rot[:, 1] * (GRIPPER_ENVELOPE_M[1] / 2 - reach)
             pb.resetBasePositionAndOrientation(
-                self.envelope, pos.tolist(), _orientation(rot), physicsClientId=self.client
+                self.envelope, pos.tolist(), quaternion(rot), physicsClientId=self.client
             )
             pb.performCollisionDetection(physicsClientId=self.client)
             for j, body in enumerate(self.bodies):

@@ -1,0 +1,354 @@
+"""The climbing robot's arm in the truss world: a seven-joint serial arm (roll, yaw, pitch,
+elbow, pitch, yaw, roll) between two grippers, in the spirit of Climbot.
+
+The gripper that holds the truss is the arm's root (a fixed base); after each step the
+robot re-roots at the other end, as an inchworm does. Inverse kinematics is PyBullet's
+damped least squares from several seeded starts, each answer checked by forward
+kinematics; poses and the joint-space paths between them are checked for collisions with
+the truss's members and between the robot's own links.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as pb
+from numpy.typing import NDArray
+
+from trusstouch.sim.truss import TrussWorld, quaternion
+
+Vec = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ArmGeometry:
+    """Link lengths (m) of the arm from the root gripper's back to the tip gripper's."""
+
+    wrist_m: float = 0.04
+    """From a gripper's palm face to its roll joint (the palm and actuator housing)."""
+    short_m: float = 0.06
+    """Between the roll, yaw and pitch joints at each end."""
+    long_m: float = 0.36
+    """Upper arm and forearm, either side of the elbow."""
+    link_half_m: float = 0.03
+    """Half the side of the arm links' square section."""
+    gripper_box_m: tuple[float, float, float] = (0.16, 0.14, 0.05)
+    """The open gripper's envelope: across, along the approach (fingers and housing),
+    along the member; it spans from 0.10 m below the palm face to the housing's back."""
+    joint_speed_dps: float = 60.0
+    limits_deg: tuple[float, ...] = (175, 175, 150, 165, 150, 175, 175)
+
+    @property
+    def axes(self) -> tuple[tuple[float, float, float], ...]:
+        x, y, z = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
+        return (y, z, x, x, x, z, y)
+
+    @property
+    def offsets_m(self) -> tuple[float, ...]:
+        """Distance along the chain from each joint (and the root's palm) to the next."""
+        s, lo = self.short_m, self.long_m
+        return (self.wrist_m, s, s, lo, lo, s, s, self.wrist_m)
+
+    @property
+    def reach_m(self) -> float:
+        return float(sum(self.offsets_m))
+
+
+N_JOINTS = 7
+TIP = N_JOINTS  # link index of the tip gripper (fixed to the last roll link)
+POS_TOL_M = 0.002
+ANGLE_TOL_RAD = np.deg2rad(1.5)
+PATH_STEP_RAD = np.deg2rad(4.0)
+CLEARANCE_M = 0.005
+EXTEND_RAD = np.deg2rad(20.0)
+"""The longest joint step of the path planner's trees."""
+SHORTCUTS = 40
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A gripper's palm frame in the world: origin at the palm face's centre, columns
+    across, approach (from the member towards the palm) and the member axis."""
+
+    position: Vec
+    rotation: Vec
+
+    def backed_off(self, distance_m: float) -> Pose:
+        return Pose(self.position + self.rotation[:, 1] * distance_m, self.rotation)
+
+
+class Arm:
+    """The robot in a :class:`TrussWorld`'s PyBullet client, rooted at one gripper."""
+
+    def __init__(self, truss: TrussWorld, geometry: ArmGeometry | None = None) -> None:
+        self.truss = truss
+        self.geometry = geometry or ArmGeometry()
+        self.client = truss.client
+        self.limits = np.deg2rad(np.asarray(self.geometry.limits_deg, dtype=np.float64))
+        self.body = self._build()
+        self.q = np.zeros(N_JOINTS)
+
+    def _build(self) -> int:
+        g, cl = self.geometry, self.client
+        bx, by, bz = (v / 2 for v in g.gripper_box_m)
+        centre_y = g.gripper_box_m[1] / 2 - 0.10  # from 0.10 below the palm face upwards
+        gripper = pb.createCollisionShape(
+            pb.GEOM_BOX,
+            halfExtents=[bx, by, bz],
+            collisionFramePosition=[0, centre_y, 0],
+            physicsClientId=cl,
+        )
+        shapes, positions, orientations = [], [], []
+        offsets = g.offsets_m
+        for k in range(N_JOINTS):
+            length = offsets[k + 1]
+            h = g.link_half_m
+            shapes.append(
+                pb.createCollisionShape(
+                    pb.GEOM_BOX,
+                    halfExtents=[h, max(length / 2 - 0.005, 0.005), h],
+                    collisionFramePosition=[0, length / 2, 0],
+                    physicsClientId=cl,
+                )
+            )
+            positions.append([0.0, offsets[k], 0.0])
+            orientations.append([0.0, 0.0, 0.0, 1.0])
+        # The tip gripper: its palm faces back along the chain (turned half a turn about z).
+        shapes.append(gripper)
+        positions.append([0.0, offsets[-1], 0.0])
+        orientations.append([0.0, 0.0, 1.0, 0.0])
+        n = N_JOINTS + 1
+        body = pb.createMultiBody(
+            baseMass=0.0,
+            baseCollisionShapeIndex=gripper,
+            basePosition=[0, 0, 50.0],
+            linkMasses=[1.0] * n,
+            linkCollisionShapeIndices=shapes,
+            linkVisualShapeIndices=[-1] * n,
+            linkPositions=positions,
+            linkOrientations=orientations,
+            linkInertialFramePositions=[[0, 0, 0]] * n,
+            linkInertialFrameOrientations=[[0, 0, 0, 1]] * n,
+            linkParentIndices=list(range(n)),
+            linkJointTypes=[pb.JOINT_REVOLUTE] * N_JOINTS + [pb.JOINT_FIXED],
+            linkJointAxis=[list(a) for a in g.axes] + [[0, 0, 1]],
+            physicsClientId=cl,
+        )
+        return int(body)
+
+    def set_root(self, pose: Pose) -> None:
+        """Root the arm at a gripper holding the truss at ``pose``."""
+        pb.resetBasePositionAndOrientation(
+            self.body,
+            pose.position.tolist(),
+            quaternion(pose.rotation),
+            physicsClientId=self.client,
+        )
+
+    def set_joints(self, q: Vec) -> None:
+        for j, v in enumerate(q):
+            pb.resetJointState(self.body, j, float(v), 0.0, physicsClientId=self.client)
+        self.q = np.asarray(q, dtype=np.float64).copy()
+
+    def tip_pose(self, q: Vec | None = None) -> Pose:
+        if q is not None:
+            self.set_joints(q)
+        st = pb.getLinkState(
+            self.body, TIP, computeForwardKinematics=True, physicsClientId=self.client
+        )
+        rot = np.asarray(pb.getMatrixFromQuaternion(st[5])).reshape(3, 3)
+        return Pose(np.asarray(st[4], dtype=np.float64), rot)
+
+    def solutions(
+        self,
+        target: Pose,
+        near: Vec,
+        allowed: set[tuple[int, int]] | None = None,
+        starts: int = 8,
+        seed: int = 0,
+    ) -> list[Vec]:
+        """Joint angles putting the tip gripper at ``target`` from ``starts`` seeded starts
+        (the first from ``near``), nearest ``near`` first; with ``allowed``, only those free of
+        collisions but the allowed ones. Empty when the arm cannot reach ``target``."""
+        rng = np.random.default_rng(seed)
+        quat = quaternion(target.rotation)
+        found: list[Vec] = []
+        for k in range(starts):
+            q = near if k == 0 else rng.uniform(-self.limits, self.limits)
+            self.set_joints(q)
+            for _ in range(4):
+                sol = pb.calculateInverseKinematics(
+                    self.body,
+                    TIP,
+                    target.position.tolist(),
+                    quat,
+                    maxNumIterations=100,
+                    residualThreshold=1e-6,
+                    physicsClientId=self.client,
+                )
+                q = (np.asarray(sol[:N_JOINTS]) + np.pi) % (2 * np.pi) - np.pi
+                self.set_joints(q)
+            if np.any(np.abs(q) > self.limits) or not self._at(target):
+                continue
+            if any(np.abs(q - f).max() < 1e-3 for f in found):
+                continue
+            if allowed is not None and self.collision(q, allowed) is not None:
+                continue
+            found.append(q)
+        return sorted(found, key=lambda f: float(np.abs(f - near).max()))
+
+    def solve(
+        self,
+        target: Pose,
+        near: Vec,
+        allowed: set[tuple[int, int]] | None = None,
+        starts: int = 8,
+        seed: int = 0,
+    ) -> Vec | None:
+        """The solution nearest ``near`` (see :meth:`solutions`), or None."""
+        found = self.solutions(target, near, allowed, starts, seed)
+        return found[0] if found else None
+
+    def line(
+        self, q0: Vec, start: Pose, end: Pose, allowed: set[tuple[int, int]], step_m: float = 0.025
+    ) -> list[Vec]:
+        """Joint waypoints moving the tip in a straight line from ``start`` (where it is at
+        ``q0``) towards ``end`` with the same orientation, staying on the arm's branch; they
+        stop short where the line leaves the workspace or touches anything not ``allowed``."""
+        n = max(1, int(np.ceil(np.linalg.norm(end.position - start.position) / step_m)))
+        path, q = [], q0
+        for k in range(1, n + 1):
+            p = start.position + (end.position - start.position) * k / n
+            nxt = self.solve(Pose(p, end.rotation), q, allowed, starts=1)
+            if nxt is None or self.path_collision(q, nxt, allowed) is not None:
+                break
+            path.append(nxt)
+            q = nxt
+        return path
+
+    def _at(self, target: Pose) -> bool:
+        pose = self.tip_pose()
+        if np.linalg.norm(pose.position - target.position) > POS_TOL_M:
+            return False
+        cos = (np.trace(pose.rotation.T @ target.rotation) - 1) / 2
+        return bool(np.arccos(np.clip(cos, -1.0, 1.0)) <= ANGLE_TOL_RAD)
+
+    def collision(self, q: Vec, allowed: set[tuple[int, int]]) -> str | None:
+        """What the robot at ``q`` hits, or None. ``allowed`` holds (link, member index)
+        pairs that may touch: a gripper and the member it holds or is closing on."""
+        self.set_joints(q)
+        cl = self.client
+        for j, body in enumerate(self.truss.bodies):
+            for c in pb.getClosestPoints(self.body, body, CLEARANCE_M, physicsClientId=cl):
+                link = int(c[3])
+                if (link, j) not in allowed:
+                    return f"{_link_name(link)} hits {self.truss.tower.members[j].name}"
+        for a, b in ((-1, TIP), (-1, 5), (-1, 6), (TIP, 0), (TIP, 1)):
+            if pb.getClosestPoints(
+                self.body, self.body, 0.0, linkIndexA=a, linkIndexB=b, physicsClientId=cl
+            ):
+                return f"{_link_name(a)} hits {_link_name(b)}"
+        return None
+
+    def path_collision(
+        self, q0: Vec, q1: Vec, allowed: set[tuple[int, int]], check_start: bool = False
+    ) -> str | None:
+        """The first collision on the straight joint-space path q0 -> q1, or None."""
+        steps = max(1, int(np.ceil(np.abs(q1 - q0).max() / PATH_STEP_RAD)))
+        for k in range(0 if check_start else 1, steps + 1):
+            hit = self.collision(q0 + (q1 - q0) * k / steps, allowed)
+            if hit is not None:
+                return hit
+        return None
+
+    def plan(
+        self,
+        q0: Vec,
+        q1: Vec,
+        allowed: set[tuple[int, int]],
+        seed: int | np.random.SeedSequence = 0,
+        max_nodes: int = 300,
+    ) -> list[Vec] | None:
+        """A collision-free joint path q0 -> q1 (waypoints after q0, ending at q1): the
+        straight line if it is clear, else bidirectional RRT-Connect (seeded) shortened by
+        random shortcuts; None when no path is found within ``max_nodes`` samples."""
+        if self.path_collision(q0, q1, allowed) is None:
+            return [q1]
+        rng = np.random.default_rng(seed)
+        trees: tuple[list[Vec], list[Vec]] = ([q0], [q1])
+        parents: tuple[list[int], list[int]] = ([-1], [-1])
+        for _ in range(max_nodes):
+            sample = rng.uniform(-self.limits, self.limits)
+            a, b = (0, 1) if len(trees[0]) <= len(trees[1]) else (1, 0)
+            new = self._extend(trees[a], parents[a], sample, allowed)
+            if new is None:
+                continue
+            if self._connect(trees[b], parents[b], trees[a][new], allowed):
+                path = self._join(trees, parents, a, new)
+                return self._shortcut(path, allowed, rng)[1:]
+        return None
+
+    def _extend(
+        self, tree: list[Vec], parents: list[int], target: Vec, allowed: set[tuple[int, int]]
+    ) -> int | None:
+        near = int(np.argmin([np.abs(q - target).max() for q in tree]))
+        step = target - tree[near]
+        reach = np.abs(step).max()
+        q = tree[near] + step * min(1.0, EXTEND_RAD / reach) if reach > 0 else target
+        if self.path_collision(tree[near], q, allowed) is not None:
+            return None
+        tree.append(q)
+        parents.append(near)
+        return len(tree) - 1
+
+    def _connect(
+        self, tree: list[Vec], parents: list[int], target: Vec, allowed: set[tuple[int, int]]
+    ) -> bool:
+        while True:
+            new = self._extend(tree, parents, target, allowed)
+            if new is None:
+                return False
+            if np.abs(tree[new] - target).max() < 1e-9:
+                return True
+
+    @staticmethod
+    def _join(
+        trees: tuple[list[Vec], list[Vec]], parents: tuple[list[int], list[int]], a: int, new: int
+    ) -> list[Vec]:
+        def back(t: int, i: int) -> list[Vec]:
+            out = []
+            while i >= 0:
+                out.append(trees[t][i])
+                i = parents[t][i]
+            return out
+
+        half_a = back(a, new)[::-1]  # root of tree a .. new
+        half_b = back(1 - a, len(trees[1 - a]) - 1)  # the connected node .. root of tree b
+        path = half_a + half_b[1:]
+        return path if a == 0 else path[::-1]
+
+    def _shortcut(
+        self, path: list[Vec], allowed: set[tuple[int, int]], rng: np.random.Generator
+    ) -> list[Vec]:
+        for _ in range(SHORTCUTS):
+            if len(path) < 3:
+                break
+            i, j = sorted(rng.choice(len(path), 2, replace=False))
+            if j - i > 1 and self.path_collision(path[i], path[j], allowed) is None:
+                path = path[: i + 1] + path[j:]
+        return path
+
+    def motion_s(self, *qs: Vec) -> float:
+        """How long the arm takes through the joint-space waypoints ``qs``."""
+        speed = np.deg2rad(self.geometry.joint_speed_dps)
+        return float(sum(np.abs(b - a).max() for a, b in itertools.pairwise(qs)) / speed)
+
+
+def _link_name(link: int) -> str:
+    if link == -1:
+        return "the holding gripper"
+    if link == TIP:
+        return "the free gripper"
+    return f"arm link {link}"

@@ -1,0 +1,408 @@
+"""The biped climbing robot on a simulated tower, behind the :class:`Climber` interface.
+
+Its arm (``sim.arm``) moves in the tower's collision world; each grasp of a member is the
+contact simulation of ``sim.grasp`` at the section AoA the arm's approach gives. Requests
+take simulated time (joint motion at the arm's speed, grasps as long as their closing).
+The climbing rule is enforced here as well as in the tree: opening the gripper that holds
+the robot is refused unless the other reports a secure grasp.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from trusstouch.sim.arm import TIP, Arm, ArmGeometry, Pose, Vec
+from trusstouch.sim.grasp import APPROACH_PRELOAD_MM, GraspWorld, approach_offset_mm
+from trusstouch.sim.sim_gripper import RELEASE_S, SimRequest
+from trusstouch.sim.truss import Tower, TrussMember, TrussWorld
+from trusstouch.skills.catalogue import aoa_grid, wrap_aoa
+from trusstouch.skills.climbing_safety import ClimbState, secure_grasp
+from trusstouch.skills.tactile import Observation
+
+RETRACT_M = 0.15
+"""How far the open gripper backs off along its approach before it moves elsewhere."""
+MIN_RETRACT_STEPS = 3
+"""At least this many 25 mm steps back (75 mm) before the gripper may move sideways: the
+open fingers then clear the member."""
+STEP_DEG = 10.0
+PLANNED_APPROACHES = 8
+"""Paths are searched to at most this many approaches, the nearest in joint space first."""
+REVERSED_SIGNS = np.array([1.0, -1.0, 1.0, 1.0, 1.0, -1.0, 1.0])
+"""The AoA grid the arm places the gripper on (the model's grid)."""
+
+
+@dataclass(frozen=True)
+class ClimberFaults:
+    """Faults injected into the free gripper's grasps from grasp ``after_grasps`` on."""
+
+    dead_fsr: int | None = None
+    """This pad's wire is open: the firmware reports it out of range (-1)."""
+    slip: bool = False
+    """The member slides through the fingers: the actuator runs to the end of its stroke."""
+    silent: bool = False
+    """The driver stops answering grasps."""
+    after_grasps: int = 0
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where a gripper was put: the path drawn in the report."""
+
+    end: int
+    member: str
+    t: float
+    angle_deg: float
+    position: tuple[float, float, float]
+
+
+@dataclass
+class _Ring:
+    """The free gripper's reachable approaches about its member: for each frame angle, the
+    backed-off joint waypoints round to it and the joints of the grasp there."""
+
+    route: dict[float, list[Vec]] = field(default_factory=dict)
+    grasp: dict[float, Vec] = field(default_factory=dict)
+
+
+class SimClimber:
+    """Two grippers #6 on a seven-joint arm, starting held at ``start`` (member name, t and
+    frame angle) with the other gripper parked."""
+
+    def __init__(
+        self,
+        tower: Tower,
+        grasp_world: GraspWorld,
+        clock: Callable[[], float],
+        start: tuple[str, float, float],
+        seed: int = 0,
+        faults: ClimberFaults | None = None,
+        geometry: ArmGeometry | None = None,
+    ) -> None:
+        self.tower = tower
+        self.names = [m.name for m in tower.members]
+        self.world = grasp_world
+        self.clock = clock
+        self.seed = seed
+        self.faults = faults or ClimberFaults()
+        self.truss = TrussWorld(tower)
+        self.arm = Arm(self.truss, geometry)
+        self._root = 0
+        self._holding = [True, False]
+        self._secure = [True, False]
+        self.at: list[tuple[int, float, float] | None] = [None, None]
+        """Per end: (member index, t, frame angle) of the member it is at, or None."""
+        self.grasps = 0
+        self.denied = 0
+        self.placements: list[Placement] = []
+        self._ring: _Ring | None = None
+        name, t, angle = start
+        index = self._index(name)
+        self.at[0] = (index, t, float(angle))
+        self.arm.set_root(self.pose(index, t, angle))
+        self._place(0)
+        self._park()
+        self.ends = (ClimberEnd(self, 0), ClimberEnd(self, 1))
+
+    def close(self) -> None:
+        self.truss.close()
+
+    def __enter__(self) -> SimClimber:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # The Climber interface.
+    @property
+    def root(self) -> int:
+        return self._root
+
+    @property
+    def state(self) -> ClimbState:
+        return ClimbState((self._holding[0], self._holding[1]), (self._secure[0], self._secure[1]))
+
+    def gripper(self, end: int) -> ClimberEnd:
+        return self.ends[end]
+
+    def map_member(self, member: str) -> str:
+        return self.tower.members[self._index(member)].member.id
+
+    def move_free(self, member: str, t: float) -> SimRequest:
+        free = 1 - self._root
+        now = self.clock()
+        if self._holding[free]:
+            return SimRequest(self.clock, now, error="the free gripper still holds: release it")
+        try:
+            index = self._index(member)
+        except KeyError as e:
+            return SimRequest(self.clock, now, error=str(e))
+        if not 0.0 <= t <= 1.0:
+            return SimRequest(self.clock, now, error=f"t = {t} is not along the member (0..1)")
+        plan = self._plan_move(index, t)
+        if isinstance(plan, str):
+            return SimRequest(self.clock, now, error=plan)
+        angle, path = plan
+
+        def arrived() -> None:
+            self.arm.set_joints(path[-1])
+            self.at[free] = (index, t, angle)
+            self._ring = None
+            self._place(free)
+
+        return SimRequest(self.clock, now + self.arm.motion_s(self.arm.q, *path), on_done=arrived)
+
+    def reachable_shifts(self) -> list[float]:
+        free = 1 - self._root
+        here = self.at[free]
+        if here is None:
+            return []
+        ring = self._reachable_ring()
+        return sorted(float(wrap_aoa(a - here[2])) for a in ring.route)
+
+    # Kinematics and planning.
+    def _index(self, name: str) -> int:
+        if name not in self.names:
+            raise KeyError(f"the tower has no member {name!r}")
+        return self.names.index(name)
+
+    def pose(self, index: int, t: float, angle_deg: float) -> Pose:
+        """The palm frame of a gripper closing on member ``index`` at frame angle
+        ``angle_deg``: the palm face where the guarded approach first touches."""
+        tm = self.tower.members[index]
+        rot = tm.approach(angle_deg)
+        section = tm.member.section.rotated(-tm.section_aoa(angle_deg))
+        g = self.world.gripper
+        offset = approach_offset_mm(section, 0.0, g.palm.width / 2)
+        standoff = (offset + g.pads.proud - APPROACH_PRELOAD_MM) * 1e-3
+        return Pose(tm.point(t) + rot[:, 1] * standoff, rot)
+
+    def _allowed(self, tip_member: int | None) -> set[tuple[int, int]]:
+        """The held member may touch the holding gripper; ``tip_member`` the free one."""
+        here = self.at[self._root]
+        assert here is not None
+        allowed = {(-1, here[0])}
+        if tip_member is not None:
+            allowed.add((TIP, tip_member))
+        return allowed
+
+    def _park(self) -> None:
+        """Fold the free gripper clear of the truss (the robot's start)."""
+        rng = np.random.default_rng([self.seed, 1])
+        allowed = self._allowed(None)
+        for scale in np.linspace(0.2, 1.0, 40):
+            q = rng.uniform(-self.arm.limits, self.arm.limits) * scale
+            if self.arm.collision(q, allowed) is None:
+                self.arm.set_joints(q)
+                return
+        raise RuntimeError("no collision-free pose to park the free gripper at the start")
+
+    def _plan_move(self, index: int, t: float) -> tuple[float, list[Vec]] | str:
+        """The approach (frame angle) and joint waypoints to member ``index`` at ``t``."""
+        q0 = self.arm.q.copy()
+        try:
+            return self._search_move(q0, index, t)
+        finally:
+            self.arm.set_joints(q0)  # planning moves the model, not the robot
+
+    def _search_move(self, q0: Vec, index: int, t: float) -> tuple[float, list[Vec]] | str:
+        arm = self.arm
+        free = 1 - self._root
+        source = self.at[free]
+        waypoints = [q0]
+        if source is not None:
+            allowed = self._allowed(source[0])
+            here = self.pose(*source)
+            back = arm.line(q0, here, here.backed_off(RETRACT_M), allowed)
+            if len(back) < MIN_RETRACT_STEPS:
+                return "cannot back the free gripper off its member"
+            waypoints += back
+        start = waypoints[-1]
+        candidates: list[tuple[float, float, Vec]] = []
+        for angle in aoa_grid(STEP_DEG):
+            target = self.pose(index, t, float(angle))
+            q = arm.solve(target, start, self._allowed(index), seed=int(angle) % 997)
+            if q is not None:
+                candidates.append((float(np.abs(q - start).max()), float(angle), q))
+        name = self.names[index]
+        if not candidates:
+            return f"{name} at t = {t:.2f}: no approach the arm reaches without touching the truss"
+        reasons = []
+        for _, angle, q in sorted(candidates, key=lambda c: c[:2])[:PLANNED_APPROACHES]:
+            target = self.pose(index, t, angle)
+            out = arm.line(q, target, target.backed_off(RETRACT_M), self._allowed(index))
+            if len(out) < MIN_RETRACT_STEPS:
+                continue
+            seed = np.random.SeedSequence([self.seed, index, round(angle) % 360, self.grasps])
+            transfer = arm.plan(start, out[-1], self._allowed(None), seed)
+            if transfer is not None:
+                return angle, [*waypoints[1:], *transfer, *out[::-1][1:], q]
+            reasons.append(f"no path round the truss to approach {angle:+.0f} deg")
+        why = reasons[0] if reasons else "no clear backed-off pose"
+        return f"{name} at t = {t:.2f}: no collision-free path ({why})"
+
+    def _reachable_ring(self) -> _Ring:
+        """Sweep the backed-off pose round the member both ways from the current approach,
+        as far as the arm goes without touching the truss."""
+        if self._ring is not None:
+            return self._ring
+        arm = self.arm
+        here = self.at[1 - self._root]
+        assert here is not None
+        index, t, a0 = here
+        ring = _Ring()
+        q_here = arm.q.copy()
+        back = self.pose(index, t, a0).backed_off(RETRACT_M)
+        pre0 = arm.solve(back, q_here, self._allowed(None))
+        if pre0 is not None and arm.path_collision(q_here, pre0, self._allowed(index)) is None:
+            for direction in (1.0, -1.0):
+                route = [pre0]
+                for k in range(1, round(360 / STEP_DEG)):
+                    angle = float(wrap_aoa(a0 + direction * STEP_DEG * k))
+                    target = self.pose(index, t, angle)
+                    prev = route[-1]
+                    pre = arm.solve(target.backed_off(RETRACT_M), prev, self._allowed(None), 2)
+                    if pre is None or arm.path_collision(prev, pre, self._allowed(None)):
+                        break
+                    route = [*route, pre]
+                    q = arm.solve(target, pre, self._allowed(index), 2)
+                    if q is None or arm.path_collision(pre, q, self._allowed(index)):
+                        continue
+                    if angle not in ring.route or len(route) < len(ring.route[angle]):
+                        ring.route[angle], ring.grasp[angle] = route, q
+        arm.set_joints(q_here)
+        self._ring = ring
+        return ring
+
+    def _rotate(self, shift_deg: float) -> tuple[float, list[Vec]] | str:
+        here = self.at[1 - self._root]
+        if here is None:
+            return "the free gripper is not at a member"
+        ring = self._reachable_ring()
+        target = float(wrap_aoa(here[2] + shift_deg))
+        if target not in ring.route:
+            return f"the arm cannot turn the gripper {shift_deg:+.0f} deg about this member"
+        return target, [*ring.route[target], ring.grasp[target]]
+
+    def _place(self, end: int) -> None:
+        here = self.at[end]
+        assert here is not None
+        pose = self.pose(*here)
+        self.placements.append(
+            Placement(
+                end,
+                self.names[here[0]],
+                here[1],
+                here[2],
+                (float(pose.position[0]), float(pose.position[1]), float(pose.position[2])),
+            )
+        )
+
+    def reroot(self) -> None:
+        """The free gripper now holds the robot alone: make it the arm's root. The arm is
+        symmetric, so the same pose read from the other end is the joints reversed (the yaw
+        joints, whose axis the half turn between the grippers keeps, change sign)."""
+        new = 1 - self._root
+        here = self.at[new]
+        assert here is not None
+        q = self.arm.q[::-1] * REVERSED_SIGNS
+        self._root = new
+        self.arm.set_root(self.pose(*here))
+        self.arm.set_joints(q)
+        self._ring = None
+
+    def sim_grasp(self, end: int) -> SimRequest:
+        now = self.clock()
+        here = self.at[end]
+        if self._holding[end]:
+            return SimRequest(self.clock, now, error="already holding: release first")
+        if here is None:
+            return SimRequest(self.clock, now, error="the gripper is not at a member")
+        index, _, angle = here
+        tm: TrussMember = self.tower.members[index]
+        seed = np.random.SeedSequence([self.seed, index, self.grasps])
+        obs = self._inject(self.world.grasp(tm.member, tm.section_aoa(angle), seed))
+        silent = self.faults.silent and self.grasps >= self.faults.after_grasps
+        self.grasps += 1
+
+        def closed() -> None:
+            self._holding[end] = True
+            self._secure[end] = secure_grasp(obs, self.world.gripper.pad_names)[0]
+
+        def opened() -> None:
+            self._holding[end] = self._secure[end] = False
+
+        done_at = float("inf") if silent else now + (obs.sim_time_s or 0.0)
+        return SimRequest(self.clock, done_at, closed, opened, observation=obs)
+
+    def _inject(self, obs: Observation) -> Observation:
+        f = self.faults
+        if self.grasps < f.after_grasps:
+            return obs
+        fsr = np.asarray(obs.fsr).copy()
+        enc = np.asarray(obs.encoder_mm).copy()
+        if f.slip:
+            stroke = self.world.gripper.actuator.stroke
+            fsr = (fsr * 0.1).astype(fsr.dtype)
+            enc[1:] = stroke
+        if f.dead_fsr is not None:
+            fsr[f.dead_fsr] = -1
+        return dataclasses.replace(obs, fsr=fsr, encoder_mm=enc)
+
+    def sim_release(self, end: int) -> SimRequest:
+        now = self.clock()
+        ok, why = self.state.may_open(end)
+        if not ok:
+            self.denied += 1
+            return SimRequest(self.clock, now, error=why)
+        was_root = end == self._root and self._holding[end]
+
+        def opened() -> None:
+            self._holding[end] = self._secure[end] = False
+            if was_root:
+                self.reroot()
+
+        return SimRequest(self.clock, now + RELEASE_S, on_done=opened)
+
+    def sim_rotate(self, end: int, shift_deg: float) -> SimRequest:
+        now = self.clock()
+        if end == self._root or self._holding[end]:
+            return SimRequest(self.clock, now, error="cannot rotate a gripper that holds")
+        plan = self._rotate(shift_deg)
+        if isinstance(plan, str):
+            return SimRequest(self.clock, now, error=plan)
+        angle, path = plan
+        here = self.at[end]
+        assert here is not None
+
+        def turned() -> None:
+            self.arm.set_joints(path[-1])
+            self.at[end] = (here[0], here[1], angle)
+            self._ring = None
+            self._place(end)
+
+        # A cancelled rotation is taken as not made: the arm returns to its start pose.
+        return SimRequest(self.clock, now + self.arm.motion_s(self.arm.q, *path), on_done=turned)
+
+
+class ClimberEnd:
+    """One end's gripper of a :class:`SimClimber` (a :class:`Gripper`)."""
+
+    def __init__(self, climber: SimClimber, end: int) -> None:
+        self.climber, self.end = climber, end
+
+    @property
+    def holding(self) -> bool:
+        return self.climber.state.holding[self.end]
+
+    def grasp(self) -> SimRequest:
+        return self.climber.sim_grasp(self.end)
+
+    def release(self) -> SimRequest:
+        return self.climber.sim_release(self.end)
+
+    def rotate(self, shift_deg: float) -> SimRequest:
+        return self.climber.sim_rotate(self.end, shift_deg)

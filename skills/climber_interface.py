@@ -1,0 +1,69 @@
+"""What the climbing skill needs from a biped climbing robot: two grippers, one of which
+holds the robot (the arm's root), and an arm that places the free one on a member.
+
+The simulator (``sim.climber``) and the zenoh client (``drivers.climber_client``) implement
+:class:`Climber`; :class:`FreeGripper` lets the Recognise-beam subtree grasp with whichever
+gripper is free now.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+from trusstouch.skills.climbing_safety import ClimbState
+from trusstouch.skills.gripper_interface import Gripper, Request
+
+
+class Climber(Protocol):
+    @property
+    def root(self) -> int:
+        """The end (0 or 1) whose gripper holds the robot."""
+        ...
+
+    @property
+    def state(self) -> ClimbState:
+        """Which grippers hold, and which report a secure grasp."""
+        ...
+
+    def gripper(self, end: int) -> Gripper:
+        """The gripper at ``end``. Opening the root is refused unless the other is secure."""
+        ...
+
+    def move_free(self, member: str, t: float) -> Request:
+        """Move the open free gripper to ``member`` at ``t`` along it, at an approach the arm
+        reaches without touching the truss."""
+        ...
+
+    def reachable_shifts(self) -> list[float]:
+        """The rotations the free gripper can make about its member from where it is."""
+        ...
+
+    def map_member(self, member: str) -> str:
+        """The catalogue profile the robot's map (the tower's drawings) gives ``member``."""
+        ...
+
+
+class FreeGripper:
+    """The free end's gripper, whichever end that is now (a :class:`Gripper`)."""
+
+    def __init__(self, climber: Climber) -> None:
+        self.climber = climber
+
+    def _free(self) -> Gripper:
+        return self.climber.gripper(1 - self.climber.root)
+
+    def grasp(self) -> Request:
+        return self._free().grasp()
+
+    def release(self) -> Request:
+        return self._free().release()
+
+    def rotate(self, shift_deg: float) -> Request:
+        return self._free().rotate(shift_deg)
+
+    @property
+    def holding(self) -> bool:
+        return self._free().holding
+
+    def reachable_shifts(self) -> list[float]:
+        return self.climber.reachable_shifts()
