@@ -185,12 +185,19 @@ class ClassifyAndUpdate(RecogniseBeamLeaf):
         self.bb.register_key("recogniser", access=Access.READ)
         self.bb.register_key("observation", access=Access.READ)
         self.bb.register_key("confidence", access=Access.WRITE)
+        self.reach: Callable[[], list[float]] | None = None
+
+    def setup(self, **kwargs: Any) -> None:
+        # A gripper on an arm says which turns the truss leaves it (ReachAware).
+        self.reach = getattr(kwargs.get("gripper"), "reachable_shifts", None)
 
     def update(self) -> Status:
         recogniser: Recogniser = self.bb.recogniser
         obs = self.bb.observation
         if obs is None:
             return self.fail(f"{self.name}: no grasp to classify")
+        if self.reach is not None:
+            recogniser.set_reachable(self.reach())
         try:
             recogniser.observe(obs)
         except SensorFault as e:

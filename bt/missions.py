@@ -4,6 +4,7 @@
     mission: inspect-one
     world:                      # the embedded simulator: members in order, starting AoAs
       members: [{member: L50x50x5, aoa_deg: 40}]
+      # or a tower to climb: tower: default (or a file), start: {member, at, angle_deg}
     tree:
       sequence:                 # or selector; memory is required, as in py_trees 2
         name: Inspect
@@ -59,12 +60,31 @@ class WorldMember:
 
 
 @dataclass(frozen=True)
+class ClimbStart:
+    """Where the climbing robot starts: held at ``at`` along ``member``, approached at frame
+    angle ``angle_deg``."""
+
+    member: str
+    at: float
+    angle_deg: float
+
+
+@dataclass(frozen=True)
 class Mission:
     name: str
     description: str
     world: tuple[WorldMember, ...]
     tree: dict[str, Any]
     source: str
+    tower: str | None = None
+    """A tower description file (relative to the mission file), or "default"."""
+    start: ClimbStart | None = None
+
+    def tower_path(self) -> Path | None:
+        """The tower description file; None for the packaged one."""
+        if self.tower is None or self.tower == "default":
+            return None
+        return Path(self.source).parent / self.tower
 
 
 class _Validator:
@@ -156,9 +176,15 @@ class _Validator:
         fields = self.mapping(node, "world")
         if fields is None:
             return
-        self.unknown(fields, {"members"}, "world")
-        members = fields.get("members")
-        if members is None or not isinstance(members[1], yaml.SequenceNode):
+        self.unknown(fields, {"members", "tower", "start"}, "world")
+        if ("members" in fields) == ("tower" in fields):
+            self.err(node, "world", "give either members (a row) or a tower and a start")
+            return
+        if "tower" in fields:
+            self.tower(node, fields)
+            return
+        members = fields["members"]
+        if not isinstance(members[1], yaml.SequenceNode):
             self.err(node, "world.members", "a list of {member, aoa_deg} is required")
             return
         for i, m in enumerate(members[1].value):
@@ -169,6 +195,20 @@ class _Validator:
             for req in ("member", "aoa_deg"):
                 if req not in entry:
                     self.err(m, f"world.members[{i}].{req}", "required")
+
+    def tower(self, node: yaml.Node, fields: dict[str, tuple[yaml.Node, yaml.Node]]) -> None:
+        if not isinstance(fields["tower"][1], yaml.ScalarNode):
+            self.err(fields["tower"][1], "world.tower", "a tower description file or 'default'")
+        if "start" not in fields:
+            self.err(node, "world.start", "required with a tower: {member, at, angle_deg}")
+            return
+        start = self.mapping(fields["start"][1], "world.start")
+        if start is None:
+            return
+        self.unknown(start, {"member", "at", "angle_deg"}, "world.start")
+        for req in ("member", "at", "angle_deg"):
+            if req not in start:
+                self.err(fields["start"][1], f"world.start.{req}", "required")
 
 
 def load_mission(path: str | Path, skills: dict[str, Callable[..., Any]] | None = None) -> Mission:
@@ -202,11 +242,29 @@ def load_mission(path: str | Path, skills: dict[str, Callable[..., Any]] | None 
     if v.problems:
         raise MissionError(v.problems)
     doc = yaml.safe_load(text)
+    spec = doc.get("world") or {}
     world = tuple(
-        WorldMember(str(m["member"]), float(m["aoa_deg"]))
-        for m in (doc.get("world") or {}).get("members", [])
+        WorldMember(str(m["member"]), float(m["aoa_deg"])) for m in spec.get("members", [])
     )
-    return Mission(str(doc["mission"]), str(doc.get("description", "")), world, doc["tree"], source)
+    start = spec.get("start")
+    try:
+        climb = (
+            None
+            if start is None
+            else ClimbStart(str(start["member"]), float(start["at"]), float(start["angle_deg"]))
+        )
+    except (TypeError, ValueError) as e:
+        raise MissionError([f"{source}: world.start: {e}"]) from None
+    tower = None if "tower" not in spec else str(spec["tower"])
+    return Mission(
+        str(doc["mission"]),
+        str(doc.get("description", "")),
+        world,
+        doc["tree"],
+        source,
+        tower,
+        climb,
+    )
 
 
 class RemapResults(py_trees.behaviour.Behaviour):

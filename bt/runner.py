@@ -14,13 +14,16 @@ import py_trees
 from py_trees.common import Status
 
 from trusstouch.bt.behaviours import NAMESPACE
+from trusstouch.bt.climb import CLIMB
 from trusstouch.bt.missions import Mission, build_tree
 from trusstouch.drivers.session import TlsFiles
+from trusstouch.sim.climber import ClimberFaults, SimClimber
 from trusstouch.sim.grasp import GraspWorld
 from trusstouch.sim.gripper_description import load_gripper
 from trusstouch.sim.sim_gripper import SimClock, SimGripper, SimMember
+from trusstouch.sim.truss import load_tower
 from trusstouch.skills.catalogue import load_catalogue
-from trusstouch.skills.gripper_interface import Gripper
+from trusstouch.skills.climber_interface import FreeGripper
 from trusstouch.skills.model import TactileModel
 
 TICK_S = 0.05
@@ -52,7 +55,13 @@ def _belief_snapshot(bb: py_trees.blackboard.Blackboard) -> dict[str, Any] | Non
 
 
 def _jsonable(v: Any) -> Any:
-    return v if isinstance(v, str | int | float | bool) or v is None else str(v)
+    if isinstance(v, str | int | float | bool) or v is None:
+        return v
+    if isinstance(v, list | tuple):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    return str(v)
 
 
 Sink = Callable[[dict[str, Any]], None]
@@ -71,20 +80,22 @@ def jsonl_sink(log: IO[str]) -> Sink:
 def tick_mission(
     mission: Mission,
     model: TactileModel,
-    gripper: Gripper,
+    drivers: dict[str, Any],
     clock: Callable[[], float],
     wait: Callable[[], None],
     sinks: Sequence[Sink] = (),
     max_s: float = 600.0,
+    on_tick: Callable[[int], None] | None = None,
 ) -> RunResult:
-    """Tick the mission's tree with ``gripper`` until it succeeds or fails (or ``max_s`` on
-    ``clock`` passes), calling ``wait()`` between ticks; each tick's changed nodes and belief
-    go to every sink (a JSONL log, a zenoh publisher)."""
+    """Tick the mission's tree, set up with ``drivers`` (``gripper=``, and ``climber=`` on a
+    climbing robot), until it succeeds or fails (or ``max_s`` on ``clock`` passes), calling
+    ``wait()`` between ticks; each tick's changed nodes and belief go to every sink (a JSONL
+    log, a zenoh publisher), and ``on_tick(tick)`` runs after every tick."""
     py_trees.blackboard.Blackboard.clear()
     start = clock()
     root = build_tree(mission)
     tree = py_trees.trees.BehaviourTree(root)
-    tree.setup(gripper=gripper, clock=clock, model=model)
+    tree.setup(clock=clock, model=model, **drivers)
     last: dict[Any, str] = {}
     ticks = 0
     while clock() - start < max_s:
@@ -107,11 +118,13 @@ def tick_mission(
             }
             for sink in sinks:
                 sink(entry)
+        if on_tick is not None:
+            on_tick(ticks)
         if root.status in (Status.SUCCESS, Status.FAILURE):
             break
         wait()
     storage = py_trees.blackboard.Blackboard.storage
-    failure = storage.get(f"{NAMESPACE}/failure")
+    failure = storage.get(f"{CLIMB}/failure") or storage.get(f"{NAMESPACE}/failure")
     results = {k: _jsonable(v) for k, v in storage.items() if not k.startswith(NAMESPACE)}
     if root.status is Status.SUCCESS:
         reason = "mission complete"
@@ -128,19 +141,36 @@ def run_mission(
     model: TactileModel,
     sinks: Sequence[Sink] = (),
     seed: int = 0,
-    max_sim_s: float = 600.0,
+    max_sim_s: float = 1800.0,
+    faults: ClimberFaults | None = None,
+    on_climber: Callable[[SimClimber], None] | None = None,
 ) -> RunResult:
-    """Run the mission against the in-process simulator, in simulated time."""
-    if not mission.world:
-        raise ValueError(f"{mission.source}: 'world.members' is needed to run on the simulator")
+    """Run the mission against the in-process simulator, in simulated time: a row of
+    members for the gripper, or a tower for the climbing robot (``on_climber`` sees the
+    robot before it closes, e.g. to draw its path)."""
     catalogue = load_catalogue()
-    members = [SimMember(catalogue.member(m.member), m.aoa_deg) for m in mission.world]
     clock = SimClock()
+
+    def advance() -> None:
+        clock.advance(TICK_S)
+
     with GraspWorld(load_gripper()) as world:
+        if mission.start is not None:
+            tower = load_tower(catalogue, mission.tower_path())
+            s = mission.start
+            with SimClimber(
+                tower, world, clock, (s.member, s.at, s.angle_deg), seed, faults
+            ) as climber:
+                drivers = {"climber": climber, "gripper": FreeGripper(climber)}
+                result = tick_mission(mission, model, drivers, clock, advance, sinks, max_sim_s)
+                if on_climber is not None:
+                    on_climber(climber)
+                return result
+        if not mission.world:
+            raise ValueError(f"{mission.source}: the world needs members or a tower to run")
+        members = [SimMember(catalogue.member(m.member), m.aoa_deg) for m in mission.world]
         gripper = SimGripper(world, members, clock, seed=seed)
-        return tick_mission(
-            mission, model, gripper, clock, lambda: clock.advance(TICK_S), sinks, max_sim_s
-        )
+        return tick_mission(mission, model, {"gripper": gripper}, clock, advance, sinks, max_sim_s)
 
 
 def run_mission_over_zenoh(
@@ -158,7 +188,13 @@ def run_mission_over_zenoh(
 
     with ZenohGripper(robot, gripper_id, connect=connect, tls=tls) as gripper:
         return tick_mission(
-            mission, model, gripper, time.monotonic, lambda: time.sleep(TICK_S / 10), sinks, max_s
+            mission,
+            model,
+            {"gripper": gripper},
+            time.monotonic,
+            lambda: time.sleep(TICK_S / 10),
+            sinks,
+            max_s,
         )
 
 

@@ -221,11 +221,16 @@ class Arm:
         path, q = [], q0
         for k in range(1, n + 1):
             p = start.position + (end.position - start.position) * k / n
-            nxt = self.solve(Pose(p, end.rotation), q, allowed, starts=1)
-            if nxt is None or self.path_collision(q, nxt, allowed) is not None:
+            target = Pose(p, end.rotation)
+            # The nearest answer first; else swing the elbow to another clear answer.
+            options = self.solutions(target, q, allowed, starts=1) or self.solutions(
+                target, q, allowed, seed=k
+            )
+            clear = [o for o in options if self.path_collision(q, o, allowed) is None]
+            if not clear:
                 break
-            path.append(nxt)
-            q = nxt
+            q = clear[0]
+            path.append(q)
         return path
 
     def _at(self, target: Pose) -> bool:
@@ -240,10 +245,19 @@ class Arm:
         pairs that may touch: a gripper and the member it holds or is closing on."""
         self.set_joints(q)
         cl = self.client
-        for j, body in enumerate(self.truss.bodies):
-            for c in pb.getClosestPoints(self.body, body, CLEARANCE_M, physicsClientId=cl):
-                link = int(c[3])
-                if (link, j) not in allowed:
+        for link in range(-1, TIP + 1):
+            # Bullet's broadphase names the members near the link; only those are measured.
+            lo, hi = pb.getAABB(self.body, link, physicsClientId=cl)
+            near = pb.getOverlappingObjects(
+                np.asarray(lo) - CLEARANCE_M, np.asarray(hi) + CLEARANCE_M, physicsClientId=cl
+            )
+            for body, _ in near or ():
+                j = self.truss.member_of.get(body)
+                if j is None or (link, j) in allowed:
+                    continue
+                if pb.getClosestPoints(
+                    self.body, body, CLEARANCE_M, linkIndexA=link, physicsClientId=cl
+                ):
                     return f"{_link_name(link)} hits {self.truss.tower.members[j].name}"
         for a, b in ((-1, TIP), (-1, 5), (-1, 6), (TIP, 0), (TIP, 1)):
             if pb.getClosestPoints(
@@ -269,7 +283,7 @@ class Arm:
         q1: Vec,
         allowed: set[tuple[int, int]],
         seed: int | np.random.SeedSequence = 0,
-        max_nodes: int = 300,
+        max_nodes: int = 1000,
     ) -> list[Vec] | None:
         """A collision-free joint path q0 -> q1 (waypoints after q0, ending at q1): the
         straight line if it is clear, else bidirectional RRT-Connect (seeded) shortened by

@@ -29,6 +29,10 @@ MIN_RETRACT_STEPS = 3
 """At least this many 25 mm steps back (75 mm) before the gripper may move sideways: the
 open fingers then clear the member."""
 STEP_DEG = 10.0
+T_OFFSETS = (0.0, 0.1, -0.1, 0.2, -0.2)
+"""Where along the member the planner may grasp, from the requested ``t``: a climber picks
+the nearest clear spot, as a person would."""
+T_MIN = 0.05
 PLANNED_APPROACHES = 8
 """Paths are searched to at most this many approaches, the nearest in joint space first."""
 REVERSED_SIGNS = np.array([1.0, -1.0, 1.0, 1.0, 1.0, -1.0, 1.0])
@@ -145,7 +149,7 @@ class SimClimber:
         plan = self._plan_move(index, t)
         if isinstance(plan, str):
             return SimRequest(self.clock, now, error=plan)
-        angle, path = plan
+        t, angle, path = plan
 
         def arrived() -> None:
             self.arm.set_joints(path[-1])
@@ -200,11 +204,22 @@ class SimClimber:
                 return
         raise RuntimeError("no collision-free pose to park the free gripper at the start")
 
-    def _plan_move(self, index: int, t: float) -> tuple[float, list[Vec]] | str:
-        """The approach (frame angle) and joint waypoints to member ``index`` at ``t``."""
+    def _plan_move(self, index: int, t: float) -> tuple[float, float, list[Vec]] | str:
+        """Where along member ``index`` (``t``, or up to ``T_WINDOW`` either side), at which
+        approach (frame angle), and the joint waypoints there; or why there is no way."""
         q0 = self.arm.q.copy()
+        first = None
         try:
-            return self._search_move(q0, index, t)
+            for dt in T_OFFSETS:
+                if not T_MIN <= t + dt <= 1.0 - T_MIN:
+                    continue
+                plan = self._search_move(q0, index, t + dt)
+                if not isinstance(plan, str):
+                    return (t + dt, *plan)
+                first = first or plan
+                if plan.startswith("cannot back"):
+                    break  # wherever it goes, the gripper cannot leave where it is
+            return first or f"t = {t} is too near the member's ends"
         finally:
             self.arm.set_joints(q0)  # planning moves the model, not the robot
 
@@ -216,10 +231,13 @@ class SimClimber:
         if source is not None:
             allowed = self._allowed(source[0])
             here = self.pose(*source)
-            back = arm.line(q0, here, here.backed_off(RETRACT_M), allowed)
-            if len(back) < MIN_RETRACT_STEPS:
+            for way in self._retreats(here):
+                back = arm.line(q0, here, way, allowed)
+                if len(back) >= MIN_RETRACT_STEPS:
+                    waypoints += back
+                    break
+            else:
                 return "cannot back the free gripper off its member"
-            waypoints += back
         start = waypoints[-1]
         candidates: list[tuple[float, float, Vec]] = []
         for angle in aoa_grid(STEP_DEG):
@@ -243,6 +261,17 @@ class SimClimber:
             reasons.append(f"no path round the truss to approach {angle:+.0f} deg")
         why = reasons[0] if reasons else "no clear backed-off pose"
         return f"{name} at t = {t:.2f}: no collision-free path ({why})"
+
+    @staticmethod
+    def _retreats(here: Pose) -> list[Pose]:
+        """Ways off a member: straight back, or back and along it, or back turned about
+        it (the open fingers slide along or round the member as they leave)."""
+        y, z = here.rotation[:, 1], here.rotation[:, 2]
+        x = here.rotation[:, 0]
+        ways = [y, y + 0.7 * z, y - 0.7 * z, y + 0.7 * x, y - 0.7 * x]
+        return [
+            Pose(here.position + RETRACT_M * w / np.linalg.norm(w), here.rotation) for w in ways
+        ]
 
     def _reachable_ring(self) -> _Ring:
         """Sweep the backed-off pose round the member both ways from the current approach,
@@ -371,6 +400,8 @@ class SimClimber:
         now = self.clock()
         if end == self._root or self._holding[end]:
             return SimRequest(self.clock, now, error="cannot rotate a gripper that holds")
+        if shift_deg == 0.0:
+            return SimRequest(self.clock, now)  # grasp again where it is
         plan = self._rotate(shift_deg)
         if isinstance(plan, str):
             return SimRequest(self.clock, now, error=plan)

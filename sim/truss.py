@@ -1,6 +1,6 @@
 """Lattice-tower sections built from a description file: legs, horizontal and diagonal
-bracing, each a catalogue member along a segment. Neighbouring members block some
-angles-of-approach: :func:`blocked_aoas` finds which, with PyBullet collision queries."""
+bracing, each a catalogue member along a segment, and the tower as static PyBullet bodies
+for collision queries (neighbouring members block some approaches: ``sim.climber``)."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ import pybullet as pb
 import yaml
 from numpy.typing import NDArray
 
-from trusstouch.sim.bodies import MM, member_mesh
-from trusstouch.skills.catalogue import Catalogue, Member, aoa_grid, wrap_aoa
+from trusstouch.sim.bodies import member_mesh
+from trusstouch.skills.catalogue import Catalogue, Member, wrap_aoa
 from trusstouch.skills.files import read_description
 
 SCHEMA = "trusstouch-tower/1"
@@ -156,11 +156,6 @@ def quaternion(frame: NDArray[np.float64]) -> list[float]:
     return [float(x), float(y), float(z), float(w)]
 
 
-GRIPPER_ENVELOPE_M = (0.16, 0.14, 0.05)
-"""Width (across the member), depth (the approach) and thickness (along the member) of the
-space the open gripper sweeps when it closes on a member (gripper #6 with its fingers)."""
-
-
 class TrussWorld:
     """The tower's members as static PyBullet bodies, for collision queries."""
 
@@ -187,56 +182,8 @@ class TrussWorld:
                 physicsClientId=self.client,
             )
             self.bodies.append(int(body))
-        half = [v / 2 for v in GRIPPER_ENVELOPE_M]
-        env = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=self.client)
-        self.envelope = int(
-            pb.createMultiBody(
-                0.0, env, -1, [0, 0, 10.0], [0, 0, 0, 1], physicsClientId=self.client
-            )
-        )
+        self.member_of = {b: i for i, b in enumerate(self.bodies)}
+        pb.performCollisionDetection(physicsClientId=self.client)  # fills the broadphase
 
     def close(self) -> None:
         pb.disconnect(physicsClientId=self.client)
-
-    def blocked_aoas(
-        self, index: int, t: float, step_deg: float = 10.0, clearance_m: float = 0.005
-    ) -> list[float]:
-        """The AoAs at which the gripper, closing on member ``index`` at ``t`` along it,
-        would hit another member (within ``clearance_m``)."""
-        tm = self.tower.members[index]
-        centre = tm.point(t)
-        reach = tm.member.section.bounding_radius_mm * MM
-        blocked = []
-        for aoa in aoa_grid(step_deg):
-            rot = tm.approach(aoa)
-            # The envelope sits on the approach side, reaching back past the member.
-            pos = centre + rot[:, 1] * (GRIPPER_ENVELOPE_M[1] / 2 - reach)
-            pb.resetBasePositionAndOrientation(
-                self.envelope, pos.tolist(), quaternion(rot), physicsClientId=self.client
-            )
-            pb.performCollisionDetection(physicsClientId=self.client)
-            for j, body in enumerate(self.bodies):
-                if j == index:
-                    continue
-                if pb.getClosestPoints(
-                    self.envelope, body, clearance_m, physicsClientId=self.client
-                ):
-                    blocked.append(float(aoa))
-                    break
-        return blocked
-
-
-def reachable_shifts(
-    blocked_deg: list[float], current_deg: float, step_deg: float = 10.0
-) -> list[float]:
-    """The rotations from the gripper's current approach to every unblocked one: what the
-    recogniser may choose from (``Recogniser.set_reachable``)."""
-    blocked = {round(b / step_deg) % round(360 / step_deg) for b in blocked_deg}
-    out = []
-    for a in aoa_grid(step_deg):
-        if round(a / step_deg) % round(360 / step_deg) in blocked:
-            continue
-        shift = float(wrap_aoa(a - current_deg))
-        if shift != 0.0:
-            out.append(shift)
-    return sorted(out)

@@ -57,3 +57,11 @@ class Gripper(Protocol):
     def holding(self) -> bool:
         """Whether the gripper is closed on a member."""
         ...
+
+
+class ReachAware(Protocol):
+    """A gripper on an arm that knows which turns about the member the truss leaves it."""
+
+    def reachable_shifts(self) -> list[float]:
+        """The rotations (degrees) the gripper can make from where it is."""
+        ...

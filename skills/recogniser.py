@@ -53,7 +53,7 @@ class RecognitionResult:
     confidence: float
     grasps: int
     reason: str
-    """``confident``, ``budget`` or ``unreachable``."""
+    """``confident`` or ``budget``."""
     history: tuple[GraspStep, ...]
 
 
@@ -159,7 +159,8 @@ class Recogniser:
         elif len(self._history) + 1 >= self.budget:
             self._reason = "budget"
         elif not self._reachable:
-            self._reason = "unreachable"
+            decision_shift = 0.0  # nowhere to turn: grasp again where it is
+            self._pending = 0.0
         else:
             d = self.policy.choose(belief, votes, self.sensor, self._reachable, self._rng)
             decision_shift, scores = d.shift_deg, d.scores

@@ -1,0 +1,299 @@
+"""The Climb-to-member subtree: move the free gripper to the next member of the route,
+recognise it, hold it securely, check it is the member the map expects, then transfer the
+load and open the other gripper.
+
+    Climb to <member>  (parallel: succeeds with the steps, fails with the monitor)
+    ├── Safety monitor: never both grippers open (checked every tick)
+    └── Steps
+        ├── Move the free gripper
+        ├── Recognise beam (the subtree of ``recognise_beam``)
+        ├── Hold securely: secure? or (release, turn to the next approach, grasp) x3
+        ├── Is it the mapped member?
+        ├── Transfer the load (open the other gripper, refused unless this one is secure)
+        └── Record the step
+
+Set up with ``climber=`` (a :class:`Climber`), ``gripper=`` (its :class:`FreeGripper`),
+``clock=`` and ``model=``. On FAILURE ``/climb/failure`` says why and the robot still
+hangs on the gripper that held it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import py_trees
+from py_trees.common import Access, Status
+
+from trusstouch.bt.behaviours import (
+    NAMESPACE,
+    Grasp,
+    GripperAction,
+    RecogniseBeamLeaf,
+    Release,
+    Rotate,
+)
+from trusstouch.bt.recognise_beam import create_recognise_beam_subtree
+from trusstouch.skills.climber_interface import Climber
+from trusstouch.skills.climbing_safety import secure_grasp
+from trusstouch.skills.gripper_interface import Gripper, Request
+from trusstouch.skills.model import TactileModel
+
+CLIMB = "/climb"
+HOLD_ATTEMPTS = 3
+
+
+def _climber(name: str, kwargs: dict[str, Any]) -> Climber:
+    climber = kwargs.get("climber")
+    if climber is None:
+        raise KeyError(f"{name}: setup() needs climber=... (a Climber driver)")
+    return climber  # type: ignore[no-any-return]
+
+
+class ClimberAction(GripperAction):
+    """A request to the climber (moving the arm, opening the holding gripper)."""
+
+    def __init__(self, name: str, timeout_s: float) -> None:
+        super().__init__(name, timeout_s, namespace=CLIMB)
+        self.climber: Climber | None = None
+
+    def setup(self, **kwargs: Any) -> None:
+        super().setup(**kwargs)
+        self.climber = _climber(self.name, kwargs)
+
+    def send(self, gripper: Gripper) -> Request:
+        assert self.climber is not None
+        return self.request_from(self.climber)
+
+    def request_from(self, climber: Climber) -> Request:
+        raise NotImplementedError
+
+
+class MoveFreeGripper(ClimberAction):
+    def __init__(self, name: str, member: str, at: float, timeout_s: float) -> None:
+        super().__init__(name, timeout_s)
+        self.member, self.at = member, at
+
+    def request_from(self, climber: Climber) -> Request:
+        return climber.move_free(self.member, self.at)
+
+
+class TransferLoad(ClimberAction):
+    """Open the gripper that holds the robot, once the free one holds securely; the
+    climber refuses it otherwise, and so does this leaf, before asking."""
+
+    def initialise(self) -> None:
+        climber = self.climber
+        assert climber is not None
+        ok, why = climber.state.may_open(climber.root)
+        self.refusal = None if ok else why
+        if ok:
+            super().initialise()
+
+    def update(self) -> Status:
+        if self.refusal is not None:
+            return self.fail(f"{self.name}: {self.refusal}")
+        return super().update()
+
+    def request_from(self, climber: Climber) -> Request:
+        return climber.gripper(climber.root).release()
+
+
+class SafetyMonitor(py_trees.behaviour.Behaviour):
+    """RUNNING while a gripper holds the robot; FAILURE the tick both are open."""
+
+    def __init__(self, name: str = "Safety monitor") -> None:
+        super().__init__(name)
+        self.climber: Climber | None = None
+        self.bb = self.attach_blackboard_client(name=name, namespace=CLIMB)
+        self.bb.register_key("failure", access=Access.WRITE)
+
+    def setup(self, **kwargs: Any) -> None:
+        self.climber = _climber(self.name, kwargs)
+
+    def update(self) -> Status:
+        assert self.climber is not None
+        state = self.climber.state
+        if not state.invariant():
+            self.bb.failure = "safety invariant violated: both grippers are open"
+            self.feedback_message = self.bb.failure
+            return Status.FAILURE
+        self.feedback_message = f"holding {state.holding}, secure {state.secure}"
+        return Status.RUNNING
+
+
+class IsSecure(RecogniseBeamLeaf):
+    """SUCCESS when the last grasp may carry the robot (``secure_grasp``)."""
+
+    def __init__(self, name: str = "Secure?") -> None:
+        super().__init__(name, namespace=CLIMB)
+        self.reader = self.attach_blackboard_client(name=f"{name} reader", namespace=NAMESPACE)
+        self.reader.register_key("observation", access=Access.READ)
+        self.fsr_names: tuple[str, ...] = ()
+
+    def setup(self, **kwargs: Any) -> None:
+        model: TactileModel | None = kwargs.get("model")
+        if model is None:
+            raise KeyError(f"{self.name}: setup() needs model=...")
+        self.fsr_names = tuple(model.layout.fsr_names)
+
+    def update(self) -> Status:
+        obs = self.reader.get("observation")
+        if obs is None:
+            return self.fail(f"{self.name}: no grasp to judge")
+        ok, why = secure_grasp(obs, self.fsr_names)
+        if not ok:
+            return self.fail(f"not secure: {why}")
+        self.feedback_message = why
+        return Status.SUCCESS
+
+
+class NextHoldApproach(RecogniseBeamLeaf):
+    """Choose the smallest reachable turn for another try at a secure grasp."""
+
+    def __init__(self, name: str = "Next approach to hold") -> None:
+        super().__init__(name, namespace=CLIMB)
+        self.bb.register_key("hold_shift_deg", access=Access.WRITE)
+        self.writer = self.attach_blackboard_client(name=f"{name} writer", namespace=NAMESPACE)
+        self.writer.register_key("next_shift_deg", access=Access.WRITE)
+        self.climber: Climber | None = None
+
+    def setup(self, **kwargs: Any) -> None:
+        self.climber = _climber(self.name, kwargs)
+
+    def update(self) -> Status:
+        assert self.climber is not None
+        shifts = sorted(self.climber.reachable_shifts(), key=lambda s: (abs(s), s))
+        if not shifts:
+            return self.fail(f"{self.name}: the arm cannot turn the gripper about this member")
+        self.writer.next_shift_deg = shifts[0]
+        self.bb.hold_shift_deg = float(self.bb.get("hold_shift_deg") or 0.0) + shifts[0]
+        self.feedback_message = f"turn {shifts[0]:+.0f} deg"
+        return Status.SUCCESS
+
+
+class IsMappedMember(RecogniseBeamLeaf):
+    """SUCCESS when the recognised member is the profile the map gives the route member."""
+
+    def __init__(self, name: str, member: str, expect: str | None) -> None:
+        super().__init__(name, namespace=CLIMB)
+        self.member, self.expect = member, expect
+        self.reader = self.attach_blackboard_client(name=f"{name} reader", namespace=NAMESPACE)
+        self.reader.register_key("member", access=Access.READ)
+        self.climber: Climber | None = None
+
+    def setup(self, **kwargs: Any) -> None:
+        self.climber = _climber(self.name, kwargs)
+
+    def update(self) -> Status:
+        assert self.climber is not None
+        expected = self.expect or self.climber.map_member(self.member)
+        got = self.reader.get("member")
+        if got != expected:
+            return self.fail(
+                f"recognised {got} where the map has {expected} ({self.member}): "
+                "not transferring the load"
+            )
+        self.feedback_message = f"{self.member} is {expected}"
+        return Status.SUCCESS
+
+
+class StartStep(RecogniseBeamLeaf):
+    """Mark the step's start time; clear the last step's hold turn."""
+
+    def __init__(self, name: str = "Start step") -> None:
+        super().__init__(name, namespace=CLIMB)
+        self.bb.register_key("step_started", access=Access.WRITE)
+        self.bb.register_key("hold_shift_deg", access=Access.WRITE)
+        self.clock: Callable[[], float] = time.monotonic
+
+    def setup(self, **kwargs: Any) -> None:
+        self.clock = kwargs.get("clock", time.monotonic)
+
+    def update(self) -> Status:
+        self.bb.step_started = self.clock()
+        self.bb.hold_shift_deg = 0.0
+        return Status.SUCCESS
+
+
+class RecordStep(StartStep):
+    """Append the step (member, recognition, time) to ``/climb/steps``."""
+
+    def __init__(self, name: str, member: str) -> None:
+        super().__init__(name)
+        self.member = member
+        self.bb.register_key("steps", access=Access.WRITE)
+        self.reader = self.attach_blackboard_client(name=f"{name} reader", namespace=NAMESPACE)
+        for key in ("member", "aoa_deg", "confidence", "grasps"):
+            self.reader.register_key(key, access=Access.READ)
+
+    def update(self) -> Status:
+        r = self.reader
+        step = {
+            "member": self.member,
+            "recognised": r.get("member"),
+            "aoa_deg": float(r.get("aoa_deg")) + float(self.bb.get("hold_shift_deg") or 0.0),
+            "confidence": float(r.get("confidence")),
+            "grasps": int(r.get("grasps")),
+            "time_s": round(self.clock() - float(self.bb.get("step_started")), 3),
+        }
+        steps = list(self.bb.get("steps") or []) if self.bb.exists("steps") else []
+        self.bb.steps = [*steps, step]
+        self.feedback_message = f"{self.member}: {step['recognised']} in {step['time_s']:.1f} s"
+        return Status.SUCCESS
+
+
+def create_climb_to_member(
+    name: str = "Climb to member",
+    member: str = "",
+    at: float = 0.5,
+    expect: str | None = None,
+    policy: str = "info_gain",
+    confidence: float = 0.99,
+    budget: int = 8,
+    timeout_s: float = 30.0,
+    seed: int = 0,
+) -> py_trees.behaviour.Behaviour:
+    """Climb to ``member`` at ``at`` along it (0..1). ``expect`` overrides the profile the
+    climber's map gives the member."""
+    if not member:
+        raise ValueError("climb_to_member needs a member to climb to")
+    hold_retry = py_trees.composites.Sequence(
+        "Regrasp to hold",
+        memory=True,
+        children=[
+            Release("Open", timeout_s=timeout_s),
+            NextHoldApproach(),
+            Rotate("Turn", timeout_s=timeout_s),
+            Grasp("Grasp again", timeout_s=timeout_s),
+            IsSecure("Secure now?"),
+        ],
+    )
+    hold = py_trees.decorators.Retry(
+        "Hold securely",
+        py_trees.composites.Selector(
+            "Secure or regrasp", memory=True, children=[IsSecure(), hold_retry]
+        ),
+        num_failures=HOLD_ATTEMPTS,
+    )
+    steps = py_trees.composites.Sequence(
+        f"{name}: steps",
+        memory=True,
+        children=[
+            StartStep(),
+            MoveFreeGripper("Move the free gripper", member, at, timeout_s),
+            create_recognise_beam_subtree(
+                "Recognise beam", None, policy, confidence, budget, timeout_s, seed
+            ),
+            hold,
+            IsMappedMember("Is it the mapped member?", member, expect),
+            TransferLoad("Transfer the load", timeout_s),
+            RecordStep("Record the step", member),
+        ],
+    )
+    return py_trees.composites.Parallel(
+        name,
+        policy=py_trees.common.ParallelPolicy.SuccessOnSelected([steps], synchronise=False),
+        children=[SafetyMonitor(), steps],
+    )
