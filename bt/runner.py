@@ -207,6 +207,7 @@ def run_mission_file(
     zenoh_connect: Sequence[str] = (),
     robot: str = "sim-robot",
     tls: TlsFiles | None = None,
+    on_climber: Callable[[SimClimber], None] | None = None,
 ) -> RunResult:
     """Run on the embedded simulator, or over zenoh when ``zenoh_connect`` is given."""
     model = TactileModel.load(model_path)
@@ -219,4 +220,4 @@ def run_mission_file(
             return run_mission_over_zenoh(
                 mission, model, zenoh_connect, robot, sinks=sinks, tls=tls
             )
-        return run_mission(mission, model, sinks, seed)
+        return run_mission(mission, model, sinks, seed, on_climber=on_climber)

@@ -1,10 +1,12 @@
-"""`make demo`: the largest end-to-end job trusstouch has so far.
+"""`make demo`: the tower-inspection mission, and everything it stands on.
 
-Until the tower-inspection mission exists, the demo is the simulated rig, the active
-recogniser and the behaviour tree end to end: the AoA convention, example grasps, a
-resumable dataset of target set #3 on dask, its plots and realism report, the trained model,
-the recognition study (every starting pair, replay and closed loop) and a row-inspection
-mission run on the embedded simulator, linked from one HTML page.
+A biped climbing robot climbs a route of eight members of a lattice-tower section in the
+embedded PyBullet simulation, recognising each member by touch before it transfers its
+weight. The model it recognises with is trained here from scratch: the AoA convention,
+example grasps, a resumable dataset of target set #3 on dask, its plots and realism
+report, the model, the recognition study (every starting pair, replay and closed loop), and
+the mission with its report (truth beside recognition, the path on the tower), all linked
+from one HTML page.
 """
 
 from __future__ import annotations
@@ -23,54 +25,50 @@ from trusstouch.reports.dataset_plots import pattern_pair_figure, summed_fsr_fig
 from trusstouch.reports.grasp_figure import show_grasp
 from trusstouch.reports.html import Section, write_report
 from trusstouch.reports.realism import realism_report
+from trusstouch.reports.tower_report import ClimbRecord, step_rows, write_tower_report
 from trusstouch.sim.collect import collect
 from trusstouch.sim.grasp import GraspWorld
 from trusstouch.sim.gripper_description import load_gripper
 from trusstouch.skills.catalogue import load_catalogue
 from trusstouch.skills.dataset import load_dataset
-from trusstouch.skills.files import write_text_atomic
 from trusstouch.skills.model import train_model
 from trusstouch.studies.recognition_report import write_recognition_report
 from trusstouch.studies.recognition_study import run_recognition_study
 
 INTRO = (
-    "The tower-inspection mission (a climbing robot) does not exist yet, so this demo runs "
-    "the largest end-to-end job there is: the simulated data-collection rig (PyBullet gripper "
-    "#6 grasping target set #{target}) from the catalogue to a validated dataset, its realism "
-    "check, the trained model, the active-recognition study, and a row-inspection mission "
-    "run by the behaviour tree on the embedded simulator."
+    "A biped climbing robot (two soft grippers #6 on a seven-joint arm) climbs the route of "
+    "<code>{mission}</code> up a lattice-tower section in the embedded PyBullet simulation. "
+    "At each member it recognises the profile and the angle-of-approach by touch, regrasping "
+    "at the most informative reachable angle, holds securely, checks the profile against the "
+    "map and only then opens the other gripper. Below it: the simulated tactile data of "
+    "target set #{target}, its realism check, the trained model and the recognition study."
 )
-ROW_AOAS = (-40.0, 180.0, 90.0, 30.0)
-
-
-def row_mission(members: list[str]) -> str:
-    """A mission file that inspects ``members`` in turn (one per entry of ROW_AOAS)."""
-    world = "".join(
-        f"    - {{member: {m}, aoa_deg: {a:g}}}\n" for m, a in zip(members, ROW_AOAS, strict=False)
-    )
-    steps = "".join(
-        f"      - sequence:\n          name: Member {i + 1}\n          memory: true\n"
-        f"          children:\n"
-        f"            - {{skill: move_to_member, params: {{index: {i}}}}}\n"
-        f"            - {{skill: recognise_beam, remap: {{member: /inspection/member_{i + 1}, "
-        f"aoa_deg: /inspection/aoa_{i + 1}, grasps: /inspection/grasps_{i + 1}}}}}\n"
-        f"            - {{skill: release}}\n"
-        for i in range(min(len(members), len(ROW_AOAS)))
-    )
-    return (
-        "schema: trusstouch-mission/1\nmission: demo-row\n"
-        "description: written by the demo\nworld:\n  members:\n"
-        + world
-        + "tree:\n  sequence:\n    name: Inspect the row\n    memory: true\n"
-        "    children:\n" + steps
-    )
+DEFAULT_MISSION = Path("missions/tower_inspection.yaml")
+TOWER_HEADER = (
+    "#",
+    "member",
+    "truth",
+    "recognised",
+    "correct",
+    "true AoA",
+    "AoA",
+    "AoA error",
+    "confidence",
+    "grasps",
+    "time (s)",
+)
 
 
 EXAMPLE_GRASPS = (("L50x50x5", 40.0), ("T50x50x6", 0.0), ("IPE80", 90.0), ("SHS50x50x4", 30.0))
 
 
 def run_demo(
-    out_dir: Path, target_set: str, grasps_per_aoa: int, workers: int, recognition_stride: int = 1
+    out_dir: Path,
+    target_set: str,
+    grasps_per_aoa: int,
+    workers: int,
+    recognition_stride: int = 1,
+    mission_file: Path = DEFAULT_MISSION,
 ) -> Path:
     """Run every step into ``out_dir`` and return the index page."""
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -108,22 +106,23 @@ def run_demo(
         data, out_dir / "recognition", workers=workers, stride=recognition_stride
     )
     write_recognition_report(rec, out_dir / "recognition")
-    print("[8/8] row-inspection mission on the embedded simulator -> mission.jsonl")
-    members = [m.id for m in target.members[:: max(1, len(target.members) // 4)]][:4]
-    mission_file = out_dir / "row_mission.yaml"
-    write_text_atomic(mission_file, row_mission(members))
+    print(f"[8/8] tower-inspection mission {mission_file} on the embedded simulator")
+    mission = load_mission(mission_file)
+    records: list[ClimbRecord] = []
+    t0 = time.perf_counter()
     with open(out_dir / "mission.jsonl", "w") as log:
-        run = run_mission(load_mission(mission_file), model, [jsonl_sink(log)])
-    mission_rows = [
-        [
-            i + 1,
-            m,
-            run.results.get(f"/inspection/member_{i + 1}"),
-            run.results.get(f"/inspection/aoa_{i + 1}"),
-            run.results.get(f"/inspection/grasps_{i + 1}"),
-        ]
-        for i, m in enumerate(members)
-    ]
+        run = run_mission(
+            mission,
+            model,
+            [jsonl_sink(log)],
+            on_climber=lambda c: records.append(ClimbRecord.of(c)),
+        )
+    tower_page = write_tower_report(
+        out_dir / "tower", catalogue, mission.name, run, records[0], time.perf_counter() - t0
+    )
+    print(f"       {run.status}: {run.reason} ({run.sim_s:.0f} simulated s) -> {tower_page}")
+    steps = list(run.results.get("/climb/steps") or [])
+    tower_rows = step_rows(catalogue, records[0], steps)
     rec_rows = [
         [
             r["mode"],
@@ -136,11 +135,11 @@ def run_demo(
     ]
     index = write_report(
         out_dir / "index.html",
-        "trusstouch demo: simulated tactile data",
+        "trusstouch demo: a climbing robot inspects a tower by touch",
         [
             Section(
                 "What this is",
-                [INTRO.format(target=target.name)],
+                [INTRO.format(target=target.name, mission=mission_file)],
             ),
             Section("Angle-of-approach convention", images=["aoa_convention.png"]),
             Section("Example grasps", images=shown),
@@ -164,13 +163,15 @@ def run_demo(
                 images=["realism/member_confusion.png"],
             ),
             Section(
-                "Row-inspection mission (behaviour tree, embedded simulator)",
+                f"Tower inspection: {mission.name}",
                 [
-                    f"<code>row_mission.yaml</code>: {run.status} after {run.ticks} ticks, "
-                    f"{run.sim_s:.1f} simulated s ({run.reason}); every tick's changed nodes and "
-                    "belief are in <code>mission.jsonl</code>."
+                    f"{run.status} after {run.ticks} ticks, {run.sim_s:.1f} simulated s "
+                    f"({run.reason}). Every tick's changed nodes and belief are in "
+                    "<code>mission.jsonl</code>. "
+                    "<a href='tower/tower.html'>The inspection report</a>."
                 ],
-                [(("member", "truth", "recognised", "AoA (deg)", "grasps"), mission_rows)],
+                [(TOWER_HEADER, tower_rows)],
+                images=["tower/tower_path.png"],
             ),
             Section(
                 "Active recognition",
@@ -197,14 +198,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         default=1,
         help="recognise from every n-th starting pair only (quick runs)",
     )
+    p.add_argument("--mission", type=Path, default=DEFAULT_MISSION, help="a tower mission")
     args = p.parse_args(argv)
     print(
-        "trusstouch demo: the tower-inspection mission does not exist yet; running the "
-        "largest end-to-end job there is: tactile data, model, recognition study and a "
-        "row-inspection mission on the embedded simulator."
+        "trusstouch demo: tactile data and model for target set "
+        f"#{args.target_set}, the recognition study, then the tower-inspection mission "
+        f"{args.mission} on the embedded simulator."
     )
     index = run_demo(
-        args.out_dir, args.target_set, args.grasps_per_aoa, args.workers, args.recognition_stride
+        args.out_dir,
+        args.target_set,
+        args.grasps_per_aoa,
+        args.workers,
+        args.recognition_stride,
+        args.mission,
     )
     print(f"done: open {index}")
     return 0

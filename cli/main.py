@@ -172,6 +172,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", type=Path, required=True, help="model file (trusstouch train)")
     p.add_argument("--log", type=Path, help="JSONL run log: changed nodes and belief per tick")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--report",
+        type=Path,
+        metavar="DIR",
+        help="a tower mission: write the inspection report (HTML, path on the tower) here",
+    )
     _add_tls(p)
     p.add_argument(
         "--driver",

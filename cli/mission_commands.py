@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import Any
 
 from trusstouch.bt.missions import build_tree, load_mission
 from trusstouch.cli.serve_commands import tls_files
@@ -40,10 +41,28 @@ def render(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    import time
+
     from trusstouch.bt.runner import run_mission_file
+    from trusstouch.reports.tower_report import ClimbRecord, write_tower_report
+    from trusstouch.sim.climber import SimClimber
+    from trusstouch.skills.catalogue import load_catalogue
 
     mission = load_mission(args.mission)
-    over = {"zenoh_connect": args.driver or (), "robot": args.robot, "tls": tls_files(args)}
+    if args.report and (mission.start is None or args.driver):
+        raise ValueError("--report is for tower missions on the embedded simulator")
+    records: list[ClimbRecord] = []
+
+    def keep(climber: SimClimber) -> None:
+        records.append(ClimbRecord.of(climber))
+
+    over: dict[str, Any] = {
+        "zenoh_connect": args.driver or (),
+        "robot": args.robot,
+        "tls": tls_files(args),
+        "on_climber": keep,
+    }
+    started = time.perf_counter()
     if args.publish:
         from trusstouch.drivers.snapshot_publisher import SnapshotPublisher
 
@@ -58,6 +77,16 @@ def run(args: argparse.Namespace) -> int:
     else:
         r = run_mission_file(mission, args.model, args.log, args.seed, **over)
     print(json.dumps(r.results, indent=1, sort_keys=True))
+    if args.report and records:
+        page = write_tower_report(
+            args.report,
+            load_catalogue(),
+            mission.name,
+            r,
+            records[0],
+            time.perf_counter() - started,
+        )
+        print(f"report: {page}")
     print(
         f"{args.mission}: {r.status} after {r.ticks} ticks, {r.sim_s:.1f} s: {r.reason}",
         file=sys.stdout if r.status == "SUCCESS" else sys.stderr,

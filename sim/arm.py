@@ -161,6 +161,16 @@ class Arm:
         rot = np.asarray(pb.getMatrixFromQuaternion(st[5])).reshape(3, 3)
         return Pose(np.asarray(st[4], dtype=np.float64), rot)
 
+    def joint_positions(self) -> Vec:
+        """World positions of the root palm, every joint and the tip palm (for drawings)."""
+        cl = self.client
+        base = pb.getBasePositionAndOrientation(self.body, physicsClientId=cl)[0]
+        joints = [
+            pb.getLinkState(self.body, k, computeForwardKinematics=True, physicsClientId=cl)[4]
+            for k in range(TIP + 1)
+        ]
+        return np.asarray([base, *joints], dtype=np.float64)
+
     def solutions(
         self,
         target: Pose,

@@ -63,6 +63,19 @@ class Placement:
     position: tuple[float, float, float]
 
 
+@dataclass(frozen=True)
+class Hold:
+    """A gripper that came to hold the robot alone: the truth the report compares with."""
+
+    member: str
+    profile: str
+    t: float
+    aoa_deg: float
+    """The true section AoA of the holding grasp (before the grasp's pose jitter)."""
+    position: tuple[float, float, float]
+    sim_s: float
+
+
 @dataclass
 class _Ring:
     """The free gripper's reachable approaches about its member: for each frame angle, the
@@ -108,6 +121,8 @@ class SimClimber:
         self.at[0] = (index, t, float(angle))
         self.arm.set_root(self.pose(index, t, angle))
         self._place(0)
+        self.holds: list[Hold] = []
+        self._log_hold()
         self._park()
         self.ends = (ClimberEnd(self, 0), ClimberEnd(self, 1))
 
@@ -342,6 +357,24 @@ class SimClimber:
         self.arm.set_root(self.pose(*here))
         self.arm.set_joints(q)
         self._ring = None
+        self._log_hold()
+
+    def _log_hold(self) -> None:
+        here = self.at[self._root]
+        assert here is not None
+        index, t, angle = here
+        tm = self.tower.members[index]
+        p = self.pose(*here).position
+        self.holds.append(
+            Hold(
+                tm.name,
+                tm.member.id,
+                t,
+                tm.section_aoa(angle),
+                (float(p[0]), float(p[1]), float(p[2])),
+                self.clock(),
+            )
+        )
 
     def sim_grasp(self, end: int) -> SimRequest:
         now = self.clock()
