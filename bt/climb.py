@@ -150,7 +150,8 @@ class IsSecure(RecogniseBeamLeaf):
 
 
 class NextHoldApproach(RecogniseBeamLeaf):
-    """Choose the smallest reachable turn for another try at a secure grasp."""
+    """Choose the smallest reachable turn for another try at a secure grasp (none: the same
+    approach again, the grasp's pose varies)."""
 
     def __init__(self, name: str = "Next approach to hold") -> None:
         super().__init__(name, namespace=CLIMB)
@@ -164,9 +165,8 @@ class NextHoldApproach(RecogniseBeamLeaf):
 
     def update(self) -> Status:
         assert self.climber is not None
-        shifts = sorted(self.climber.reachable_shifts(), key=lambda s: (abs(s), s))
-        if not shifts:
-            return self.fail(f"{self.name}: the arm cannot turn the gripper about this member")
+        # The smallest turn; with none the arm can make, grasp again where it is.
+        shifts = sorted(self.climber.reachable_shifts(), key=lambda s: (abs(s), s)) or [0.0]
         self.writer.next_shift_deg = shifts[0]
         self.bb.hold_shift_deg = float(self.bb.get("hold_shift_deg") or 0.0) + shifts[0]
         self.feedback_message = f"turn {shifts[0]:+.0f} deg"

@@ -86,11 +86,14 @@ def tick_mission(
     sinks: Sequence[Sink] = (),
     max_s: float = 600.0,
     on_tick: Callable[[int], None] | None = None,
+    abort: Callable[[], str | None] | None = None,
 ) -> RunResult:
     """Tick the mission's tree, set up with ``drivers`` (``gripper=``, and ``climber=`` on a
     climbing robot), until it succeeds or fails (or ``max_s`` on ``clock`` passes), calling
     ``wait()`` between ticks; each tick's changed nodes and belief go to every sink (a JSONL
-    log, a zenoh publisher), and ``on_tick(tick)`` runs after every tick."""
+    log, a zenoh publisher), and ``on_tick(tick)`` runs after every tick. When ``abort()``
+    gives a reason the tree is stopped (running behaviours cancel their requests) and the
+    run ends ABORTED."""
     py_trees.blackboard.Blackboard.clear()
     start = clock()
     root = build_tree(mission)
@@ -98,7 +101,12 @@ def tick_mission(
     tree.setup(clock=clock, model=model, **drivers)
     last: dict[Any, str] = {}
     ticks = 0
+    aborted = None
     while clock() - start < max_s:
+        aborted = abort() if abort is not None else None
+        if aborted is not None:
+            root.stop(Status.INVALID)  # preempt: every running leaf cancels its request
+            break
         tree.tick()
         ticks += 1
         changed = []
@@ -126,14 +134,17 @@ def tick_mission(
     storage = py_trees.blackboard.Blackboard.storage
     failure = storage.get(f"{CLIMB}/failure") or storage.get(f"{NAMESPACE}/failure")
     results = {k: _jsonable(v) for k, v in storage.items() if not k.startswith(NAMESPACE)}
-    if root.status is Status.SUCCESS:
+    if aborted is not None:
+        status, reason = "ABORTED", f"aborted: {aborted}"
+    elif root.status is Status.SUCCESS:
         reason = "mission complete"
     elif root.status is Status.FAILURE:
         reason = str(failure or root.feedback_message)
     else:
         reason = f"ran out of time ({max_s:.0f} s)"
     tree.shutdown()
-    return RunResult(root.status.value, reason, ticks, clock() - start, results)
+    status = status if aborted is not None else root.status.value
+    return RunResult(status, reason, ticks, clock() - start, results)
 
 
 def run_mission(

@@ -10,7 +10,9 @@ the truss's members and between the robot's own links.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -147,6 +149,15 @@ class Arm:
             physicsClientId=self.client,
         )
 
+    @contextlib.contextmanager
+    def kept(self) -> Iterator[None]:
+        """Queries move the model's joints; this puts them back where they were."""
+        q = self.q.copy()
+        try:
+            yield
+        finally:
+            self.set_joints(q)
+
     def set_joints(self, q: Vec) -> None:
         for j, v in enumerate(q):
             pb.resetJointState(self.body, j, float(v), 0.0, physicsClientId=self.client)
@@ -182,6 +193,17 @@ class Arm:
         """Joint angles putting the tip gripper at ``target`` from ``starts`` seeded starts
         (the first from ``near``), nearest ``near`` first; with ``allowed``, only those free of
         collisions but the allowed ones. Empty when the arm cannot reach ``target``."""
+        with self.kept():
+            return self._solutions(target, near, allowed, starts, seed)
+
+    def _solutions(
+        self,
+        target: Pose,
+        near: Vec,
+        allowed: set[tuple[int, int]] | None,
+        starts: int,
+        seed: int,
+    ) -> list[Vec]:
         rng = np.random.default_rng(seed)
         quat = quaternion(target.rotation)
         found: list[Vec] = []
@@ -204,7 +226,7 @@ class Arm:
                 continue
             if any(np.abs(q - f).max() < 1e-3 for f in found):
                 continue
-            if allowed is not None and self.collision(q, allowed) is not None:
+            if allowed is not None and self._hits(q, allowed) is not None:
                 continue
             found.append(q)
         return sorted(found, key=lambda f: float(np.abs(f - near).max()))
@@ -253,6 +275,10 @@ class Arm:
     def collision(self, q: Vec, allowed: set[tuple[int, int]]) -> str | None:
         """What the robot at ``q`` hits, or None. ``allowed`` holds (link, member index)
         pairs that may touch: a gripper and the member it holds or is closing on."""
+        with self.kept():
+            return self._hits(q, allowed)
+
+    def _hits(self, q: Vec, allowed: set[tuple[int, int]]) -> str | None:
         self.set_joints(q)
         cl = self.client
         for link in range(-1, TIP + 1):
@@ -280,9 +306,15 @@ class Arm:
         self, q0: Vec, q1: Vec, allowed: set[tuple[int, int]], check_start: bool = False
     ) -> str | None:
         """The first collision on the straight joint-space path q0 -> q1, or None."""
+        with self.kept():
+            return self._path_hits(q0, q1, allowed, check_start)
+
+    def _path_hits(
+        self, q0: Vec, q1: Vec, allowed: set[tuple[int, int]], check_start: bool
+    ) -> str | None:
         steps = max(1, int(np.ceil(np.abs(q1 - q0).max() / PATH_STEP_RAD)))
         for k in range(0 if check_start else 1, steps + 1):
-            hit = self.collision(q0 + (q1 - q0) * k / steps, allowed)
+            hit = self._hits(q0 + (q1 - q0) * k / steps, allowed)
             if hit is not None:
                 return hit
         return None

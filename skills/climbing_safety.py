@@ -32,6 +32,8 @@ def secure_grasp(
     fsr = np.asarray(obs.fsr, dtype=np.float64)
     if not np.isfinite(fsr).all():
         return False, "sensor fault: non-finite FSR reading"
+    if (fsr < 0).any():
+        return False, "sensor fault: an FSR reads below zero (open wire)"
     stall = float(np.asarray(obs.encoder_mm)[1])
     if not np.isfinite(stall) or stall >= c.stroke_mm - c.stall_margin_mm:
         return False, f"no stall: the actuator ran to {stall:.1f} of {c.stroke_mm:.0f} mm"

@@ -11,6 +11,8 @@ from trusstouch.sim.collect import collect
 from trusstouch.sim.grasp import GraspWorld, SimSettings
 from trusstouch.sim.gripper_description import GripperDescription, load_gripper
 from trusstouch.skills.catalogue import Catalogue, load_catalogue
+from trusstouch.skills.dataset import load_dataset
+from trusstouch.skills.model import TactileModel, train_model
 
 
 @pytest.fixture(scope="session")
@@ -48,3 +50,9 @@ def small(
         progress=False,
     )
     return out
+
+
+@pytest.fixture(scope="session")
+def small_model(small: Path) -> TactileModel:
+    """The recogniser's model of the small set (60 trees)."""
+    return train_model(load_dataset(small), n_trees=60, seed=0, n_jobs=1)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -15,16 +14,15 @@ from trusstouch.bt.scripted_gripper import NEVER, ScriptedGripper, Step
 from trusstouch.sim.grasp import GraspWorld
 from trusstouch.sim.sim_gripper import SimClock, SimGripper, SimMember
 from trusstouch.skills.catalogue import Catalogue
-from trusstouch.skills.dataset import load_dataset
-from trusstouch.skills.model import TactileModel, train_model
+from trusstouch.skills.model import TactileModel
 from trusstouch.skills.tactile import Observation
 
 KEYS = ("member", "aoa_deg", "confidence", "grasps", "history", "failure")
 
 
 @pytest.fixture(scope="module")
-def model(small: Path) -> TactileModel:
-    return train_model(load_dataset(small), n_trees=60, seed=0, n_jobs=1)
+def model(small_model: TactileModel) -> TactileModel:
+    return small_model
 
 
 def _run(

@@ -16,14 +16,17 @@ from trusstouch.skills.tactile import Observation
 def test_verdicts_on_simulated_grasps_say_why(
     world: GraspWorld, catalogue: Catalogue, gripper: GripperDescription
 ) -> None:
-    # Gripper #6 as simulated mostly closes to the end of its stroke instead of stalling on
-    # the member, so these grasps are refused as not secure: the climbing work must tune it.
-    for m, a in [("SHS50x50x4", 0.0), ("L50x50x5", 40.0), ("IPE80", 0.0)]:
-        obs = world.grasp(catalogue.member(m), a, 1)
-        ok, why = secure_grasp(obs, gripper.pad_names)
-        assert why.startswith("secure") == ok
-        if not ok:
-            assert why.startswith(("no stall", "weak grasp"))
+    # Gripper #6 stalls on the member and squeezes it: most grasps of set 3 may carry the
+    # robot (85 % over a 30-degree grid when this was tuned); the rest say why not.
+    verdicts = []
+    for m in catalogue.target_set(3).members:
+        for a in (0.0, 50.0, 130.0, -100.0):
+            ok, why = secure_grasp(world.grasp(m, a, 1), gripper.pad_names)
+            assert why.startswith("secure") == ok
+            if not ok:
+                assert why.startswith(("no stall", "weak grasp"))
+            verdicts.append(ok)
+    assert sum(verdicts) >= 0.7 * len(verdicts)
 
 
 def test_a_stalled_two_finger_grasp_is_secure(gripper: GripperDescription) -> None:
@@ -53,6 +56,13 @@ def test_unsafe_grasps_are_named(gripper: GripperDescription) -> None:
         encoder_mm=np.array([20.0, 50.0, 50.0], np.float32),
     )
     assert secure_grasp(nan, names)[1].startswith("sensor fault")
+    open_wire = np.full(12, 700, np.int16)
+    open_wire[names.index("right2")] = -1
+    dead = Observation(fsr=open_wire, encoder_mm=np.array([20.0, 50.0, 50.0], np.float32))
+    assert secure_grasp(dead, names) == (
+        False,
+        "sensor fault: an FSR reads below zero (open wire)",
+    )
 
 
 def test_the_holding_gripper_opens_only_if_the_other_is_secure() -> None:

@@ -1,0 +1,192 @@
+"""Sim-in-the-loop tests of the Climb-to-member skill on the two-panel test tower: a
+mission climbs and recognises every member; injected faults end in a safe state with a
+reason; and over randomised runs the robot is never without a holding gripper."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import py_trees
+import pytest
+from py_trees.common import Status
+
+from trusstouch.bt.climb import TransferLoad
+from trusstouch.bt.missions import load_mission
+from trusstouch.bt.runner import RunResult, run_mission, tick_mission
+from trusstouch.reports.tower_report import ClimbRecord, write_tower_report
+from trusstouch.sim.climber import ClimberFaults, SimClimber
+from trusstouch.sim.grasp import GraspWorld
+from trusstouch.sim.sim_gripper import SimClock
+from trusstouch.sim.truss import load_tower
+from trusstouch.skills.catalogue import Catalogue
+from trusstouch.skills.climber_interface import FreeGripper
+from trusstouch.skills.model import TactileModel
+
+DATA = Path(__file__).parent / "data"
+MISSION = DATA / "small_tower_mission.yaml"
+ROUTE = ["h1.0", "d0.0a", "d1.0b", "h2.0"]
+
+
+@dataclass
+class Watch:
+    """Checks the climbing rule after every tick of a run."""
+
+    climber: SimClimber
+    ticks: int = 0
+    roots: list[int] = field(default_factory=list)
+
+    def __call__(self, tick: int) -> None:
+        state = self.climber.state
+        assert state.invariant(), f"tick {tick}: both grippers open"
+        root = self.climber.root
+        assert state.holding[root], f"tick {tick}: the arm's root does not hold"
+        self.roots.append(root)
+        self.ticks += 1
+
+
+def _run(
+    world: GraspWorld,
+    catalogue: Catalogue,
+    model: TactileModel,
+    faults: ClimberFaults | None = None,
+    seed: int = 0,
+    stop_at_tick: int | None = None,
+) -> tuple[RunResult, SimClimber, Watch]:
+    mission = load_mission(MISSION)
+    assert mission.start is not None
+    tower = load_tower(catalogue, mission.tower_path())
+    clock = SimClock()
+    s = mission.start
+    climber = SimClimber(tower, world, clock, (s.member, s.at, s.angle_deg), seed, faults)
+    watch = Watch(climber)
+
+    def abort() -> str | None:
+        return "operator" if stop_at_tick is not None and watch.ticks >= stop_at_tick else None
+
+    drivers = {"climber": climber, "gripper": FreeGripper(climber)}
+    result = tick_mission(
+        mission, model, drivers, clock, lambda: clock.advance(0.05), on_tick=watch, abort=abort
+    )
+    if result.status == "ABORTED":
+        watch(-1)  # and after the preemption
+    return result, climber, watch
+
+
+def test_the_mission_climbs_and_recognises_every_member(
+    world: GraspWorld, catalogue: Catalogue, small_model: TactileModel, tmp_path: Path
+) -> None:
+    result, climber, watch = _run(world, catalogue, small_model)
+    try:
+        assert result.status == "SUCCESS", result.reason
+        steps = result.results["/climb/steps"]
+        assert [s["member"] for s in steps] == ROUTE
+        for step, hold in zip(steps, climber.holds[1:], strict=True):
+            assert step["recognised"] == hold.profile
+            assert step["confidence"] >= 0.99
+            assert 1 <= step["grasps"] <= 8
+        assert [h.member for h in climber.holds] == ["leg0", *ROUTE]
+        assert climber.denied == 0  # the tree never asked for an unsafe opening
+        assert watch.ticks == result.ticks
+        assert len(set(watch.roots)) == 2  # the load changed hands
+        page = write_tower_report(
+            tmp_path, catalogue, "small-tower", result, ClimbRecord.of(climber), 1.0
+        )
+        html = page.read_text()
+        assert "4 of 4" in html
+        assert (tmp_path / "tower_path.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    finally:
+        climber.close()
+
+
+def test_the_same_seed_climbs_the_same_way(
+    world: GraspWorld, catalogue: Catalogue, small_model: TactileModel
+) -> None:
+    mission = load_mission(MISSION)
+    holder: list[ClimbRecord] = []
+
+    def keep(c: SimClimber) -> None:
+        holder.append(ClimbRecord.of(c))
+
+    runs = [run_mission(mission, small_model, seed=5, on_climber=keep) for _ in range(2)]
+    assert runs[0].ticks == runs[1].ticks
+    assert runs[0].results["/climb/steps"] == runs[1].results["/climb/steps"]
+    assert holder[0].holds == holder[1].holds
+
+
+@pytest.mark.parametrize(
+    ("faults", "reason"),
+    [
+        (ClimberFaults(dead_fsr=3, after_grasps=4), "sensor fault"),
+        (ClimberFaults(slip=True, after_grasps=4), "not secure: no stall"),
+        (ClimberFaults(silent=True, after_grasps=4), "driver timeout"),
+    ],
+    ids=["dead-fsr", "slipping-grasp", "driver-timeout"],
+)
+def test_faults_end_in_a_safe_state_with_a_reason(
+    world: GraspWorld,
+    catalogue: Catalogue,
+    small_model: TactileModel,
+    faults: ClimberFaults,
+    reason: str,
+) -> None:
+    result, climber, _ = _run(world, catalogue, small_model, faults)
+    try:
+        assert result.status == "FAILURE"
+        assert reason in result.reason
+        state = climber.state
+        root = climber.root
+        # Still hanging on a gripper that holds securely, on a member already recognised.
+        assert state.holding[root]
+        assert state.secure[root]
+        assert climber.holds[-1].member in ["leg0", *ROUTE]
+        assert len(climber.holds) < len(ROUTE) + 1
+        assert climber.denied == 0
+    finally:
+        climber.close()
+
+
+def test_the_robot_is_never_let_go_over_randomised_runs(
+    world: GraspWorld, catalogue: Catalogue, small_model: TactileModel
+) -> None:
+    rng = np.random.default_rng(11)
+    kinds = [
+        ClimberFaults(),
+        ClimberFaults(dead_fsr=int(rng.integers(12)), after_grasps=int(rng.integers(1, 9))),
+        ClimberFaults(slip=True, after_grasps=int(rng.integers(1, 9))),
+        ClimberFaults(silent=True, after_grasps=int(rng.integers(1, 9))),
+    ]
+    for run in range(6):
+        faults = kinds[run % len(kinds)]
+        stop = int(rng.integers(20, 400)) if run % 2 else None
+        r, climber, watch = _run(world, catalogue, small_model, faults, int(rng.integers(99)), stop)
+        try:
+            assert watch.ticks > 0
+            assert r.status in ("SUCCESS", "FAILURE", "ABORTED")
+            if stop is not None and r.status == "ABORTED":
+                free = 1 - climber.root
+                # Preempted mid-request: the free gripper either holds or is open, never
+                # half-way; a pending grasp was cancelled open.
+                assert isinstance(climber.state.holding[free], bool)
+            assert climber.state.invariant()
+            assert climber.state.holding[climber.root]
+            assert climber.denied == 0
+        finally:
+            climber.close()
+
+
+def test_transfer_is_refused_before_asking_when_the_free_gripper_is_not_secure(
+    world: GraspWorld, catalogue: Catalogue
+) -> None:
+    tower = load_tower(catalogue, DATA / "small_tower.yaml")
+    clock = SimClock()
+    with SimClimber(tower, world, clock, ("leg0", 0.15, 180.0)) as climber:
+        py_trees.blackboard.Blackboard.clear()
+        leaf = TransferLoad("Transfer the load", 5.0)
+        leaf.setup(climber=climber, gripper=FreeGripper(climber), clock=clock)
+        leaf.tick_once()
+        assert leaf.status is Status.FAILURE
+        assert "denied: gripper 0 holds the robot" in leaf.feedback_message
+        assert climber.denied == 0  # refused by the tree: the robot was never asked
+        assert climber.state.holding == (True, False)

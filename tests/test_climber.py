@@ -1,0 +1,188 @@
+"""The simulated climbing robot: kinematics, planning, reachability, the climbing rule and
+injected faults, on the two-panel test tower."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from trusstouch.sim.arm import Arm, Pose
+from trusstouch.sim.climber import REVERSED_SIGNS, ClimberFaults, SimClimber
+from trusstouch.sim.grasp import GraspWorld
+from trusstouch.sim.sim_gripper import SimClock, SimRequest
+from trusstouch.sim.truss import Tower, TrussWorld, load_tower
+from trusstouch.skills.catalogue import Catalogue
+from trusstouch.skills.climbing_safety import secure_grasp
+from trusstouch.skills.gripper_interface import RequestState
+
+TOWER = Path(__file__).parent / "data" / "small_tower.yaml"
+START = ("leg0", 0.15, 180.0)
+
+
+@pytest.fixture(scope="module")
+def tower(catalogue: Catalogue) -> Tower:
+    return load_tower(catalogue, TOWER)
+
+
+def _climber(
+    tower: Tower, world: GraspWorld, faults: ClimberFaults | None = None
+) -> tuple[SimClimber, SimClock]:
+    clock = SimClock()
+    return SimClimber(tower, world, clock, START, seed=3, faults=faults), clock
+
+
+@pytest.fixture
+def climber(tower: Tower, world: GraspWorld) -> Iterator[tuple[SimClimber, SimClock]]:
+    c, clock = _climber(tower, world)
+    yield c, clock
+    c.close()
+
+
+def _finish(req: SimRequest, clock: SimClock, limit_s: float = 60.0) -> SimRequest:
+    end = clock.now + limit_s
+    while req.poll() is RequestState.PENDING and clock.now < end:
+        clock.advance(0.05)
+    return req
+
+
+def test_inverse_kinematics_and_exact_re_rooting(tower: Tower) -> None:
+    truss = TrussWorld(tower)
+    try:
+        arm = Arm(truss)
+        root = Pose(np.array([0.3, -0.2, 0.5]), np.eye(3))
+        arm.set_root(root)
+        rng = np.random.default_rng(0)
+        for _ in range(3):
+            q = rng.uniform(-1.5, 1.5, 7)
+            target = arm.tip_pose(q)
+            solved = arm.solve(target, np.zeros(7))
+            assert solved is not None
+            pose = arm.tip_pose(solved)
+            assert np.linalg.norm(pose.position - target.position) < 0.002
+            assert np.abs(pose.rotation - target.rotation).max() < 0.03
+            # Read from the other end, the same arm is its joints reversed.
+            arm.set_root(target)
+            back = arm.tip_pose(q[::-1] * REVERSED_SIGNS)
+            assert np.allclose(back.position, root.position, atol=1e-6)
+            assert np.allclose(back.rotation, root.rotation, atol=1e-6)
+            arm.set_root(root)
+        far = Pose(np.array([3.0, 0.0, 0.5]), np.eye(3))
+        assert arm.solve(far, np.zeros(7)) is None  # beyond the arm's reach
+    finally:
+        truss.close()
+
+
+def test_moves_are_planned_clear_of_the_truss(climber: tuple[SimClimber, SimClock]) -> None:
+    c, clock = climber
+    index = c.names.index("h1.0")
+    plan = c._plan_move(index, 0.2)
+    assert not isinstance(plan, str), plan
+    _, _, path = plan
+    q = c.arm.q.copy()
+    for a, b in zip([q, *path[:-1]], path, strict=True):
+        # Nothing but the target may touch the free gripper, nothing at all the arm.
+        assert c.arm.path_collision(a, b, c._allowed(index)) is None
+    assert len(path) > 2  # the transfer, the approach in a straight line, the grasp pose
+    req = _finish(c.move_free("h1.0", 0.2), clock)
+    assert req.state is RequestState.DONE
+    at = c.at[1 - c.root]
+    assert at is not None
+    assert at[0] == index
+    assert abs(at[1] - 0.2) <= 0.2 + 1e-9
+    pose = c.arm.tip_pose()
+    assert np.linalg.norm(pose.position - c.pose(*at).position) < 0.003
+    assert c.arm.collision(c.arm.q, c._allowed(index)) is None
+
+
+def test_reachable_turns_are_real(climber: tuple[SimClimber, SimClock]) -> None:
+    c, clock = climber
+    assert c.reachable_shifts() == []  # parked: not at a member
+    _finish(c.move_free("h1.0", 0.2), clock)
+    shifts = c.reachable_shifts()
+    assert shifts
+    assert all(s % 10 == 0 and s != 0 for s in shifts)
+    free = c.gripper(1 - c.root)
+    for pick in (lambda s: min(s, key=abs), max, min):
+        shift = pick(shifts)
+        before = c.at[1 - c.root]
+        assert before is not None
+        req = _finish(free.rotate(shift), clock)
+        assert req.state is RequestState.DONE, req.error
+        after = c.at[1 - c.root]
+        assert after is not None
+        assert after[2] == pytest.approx((before[2] + shift + 180) % 360 - 180)
+        assert c.arm.collision(c.arm.q, c._allowed(after[0])) is None
+        shifts = c.reachable_shifts()
+    blocked = _finish(free.rotate(45.0), clock)  # off the AoA grid: never reachable
+    assert blocked.state is RequestState.FAILED
+    assert "cannot turn" in str(blocked.error)
+
+
+def test_the_holding_gripper_opens_only_when_the_other_is_secure(
+    climber: tuple[SimClimber, SimClock],
+) -> None:
+    c, clock = climber
+    root = c.root
+    refused = _finish(c.gripper(root).release(), clock)
+    assert refused.state is RequestState.FAILED
+    assert "denied" in str(refused.error)
+    assert c.denied == 1
+    assert c.state.holding[root]
+    _finish(c.move_free("h1.0", 0.2), clock)
+    grasp = _finish(c.gripper(1 - root).grasp(), clock)
+    assert grasp.observation is not None
+    ok, why = secure_grasp(grasp.observation, c.world.gripper.pad_names)
+    assert ok, why
+    assert c.state.secure[1 - root]
+    opened = _finish(c.gripper(root).release(), clock)
+    assert opened.state is RequestState.DONE
+    assert c.root == 1 - root  # the arm re-rooted at the new holder
+    assert c.state.invariant()
+    assert [h.member for h in c.holds] == ["leg0", "h1.0"]
+    assert c.holds[1].profile == "T50x50x6"
+    # The tip is still where the old root held: re-rooting moved nothing.
+    old = c.at[root]
+    assert old is not None
+    assert np.linalg.norm(c.arm.tip_pose().position - c.pose(*old).position) < 0.003
+
+
+def test_bad_moves_say_why(climber: tuple[SimClimber, SimClock]) -> None:
+    c, clock = climber
+    assert "no member 'h9.9'" in str(_finish(c.move_free("h9.9", 0.5), clock).error)
+    assert "not along the member" in str(_finish(c.move_free("h1.0", 1.5), clock).error)
+    assert "not at a member" in str(_finish(c.gripper(1 - c.root).grasp(), clock).error)
+    _finish(c.move_free("h1.0", 0.2), clock)
+    _finish(c.gripper(1 - c.root).grasp(), clock)
+    assert "still holds" in str(_finish(c.move_free("d0.0a", 0.8), clock).error)
+    assert "holds" in str(_finish(c.gripper(1 - c.root).rotate(10.0), clock).error)
+
+
+@pytest.mark.parametrize(
+    "faults",
+    [ClimberFaults(dead_fsr=4), ClimberFaults(slip=True), ClimberFaults(silent=True)],
+    ids=["dead-fsr", "slip", "silent"],
+)
+def test_injected_faults(tower: Tower, world: GraspWorld, faults: ClimberFaults) -> None:
+    c, clock = _climber(tower, world, faults)
+    try:
+        _finish(c.move_free("h1.0", 0.2), clock)
+        free = 1 - c.root
+        req = _finish(c.gripper(free).grasp(), clock, limit_s=10.0)
+        if faults.silent:
+            assert req.state is RequestState.PENDING  # the driver never answers
+            req.cancel()
+            assert not c.state.holding[free]  # a cancelled grasp ends open
+            return
+        assert req.observation is not None
+        obs = req.observation
+        if faults.dead_fsr is not None:
+            assert obs.fsr[faults.dead_fsr] == -1
+        if faults.slip:
+            assert obs.encoder_mm[1] == pytest.approx(c.world.gripper.actuator.stroke)
+        assert not c.state.secure[free]
+        assert "denied" in str(_finish(c.gripper(c.root).release(), clock).error)
+    finally:
+        c.close()
