@@ -194,18 +194,21 @@ def run_mission_over_zenoh(
     max_s: float = 600.0,
     tls: TlsFiles | None = None,
 ) -> RunResult:
-    """Run the mission in wall time against a gripper driver reached over zenoh."""
+    """Run the mission in wall time against drivers reached over zenoh: a gripper driver,
+    or for a tower mission the climbing robot's node."""
+    from trusstouch.drivers.climber_client import ZenohClimber
     from trusstouch.drivers.gripper_client import ZenohGripper
 
+    def wait() -> None:
+        time.sleep(TICK_S / 10)
+
+    if mission.start is not None:
+        with ZenohClimber(robot, connect=connect, tls=tls) as climber:
+            drivers = {"climber": climber, "gripper": FreeGripper(climber)}
+            return tick_mission(mission, model, drivers, time.monotonic, wait, sinks, max_s)
     with ZenohGripper(robot, gripper_id, connect=connect, tls=tls) as gripper:
         return tick_mission(
-            mission,
-            model,
-            {"gripper": gripper},
-            time.monotonic,
-            lambda: time.sleep(TICK_S / 10),
-            sinks,
-            max_s,
+            mission, model, {"gripper": gripper}, time.monotonic, wait, sinks, max_s
         )
 
 

@@ -154,6 +154,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="answer a grasp after its simulated duration, as a real gripper would",
     )
 
+    p = serve.add_parser(
+        "climber", help="the simulated climbing robot as a zenoh node (grippers end0, end1)"
+    )
+    _add_node(p, robot="sim-robot")
+    p.add_argument("--mission", type=Path, required=True, help="a tower mission: its world")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--real-time", action="store_true", help="answer after each motion's simulated duration"
+    )
+
     p = serve.add_parser("gripper", help="bridge a real gripper's serial link to zenoh")
     p.add_argument("--serial", required=True, help="serial port, e.g. /dev/ttyACM0")
     p.add_argument("--baud", type=int, default=115200)
@@ -253,9 +263,13 @@ def _run(args: argparse.Namespace) -> int:
     if args.area == "train":
         return _train(args)
     if args.area == "serve":
-        from trusstouch.cli.serve_commands import serve_gripper, serve_sim
+        from trusstouch.cli import serve_commands as serve
 
-        return serve_sim(args) if args.command == "sim" else serve_gripper(args)
+        return {
+            "sim": serve.serve_sim,
+            "climber": serve.serve_climber,
+            "gripper": serve.serve_gripper,
+        }[args.command](args)
     if args.area == "mission":
         from trusstouch.cli import mission_commands
 

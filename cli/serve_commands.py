@@ -10,10 +10,13 @@ from collections.abc import Callable
 import zenoh
 
 from trusstouch.bt.missions import load_mission
+from trusstouch.drivers.climber_node import ClimberNode
 from trusstouch.drivers.node import GripperNode
 from trusstouch.drivers.session import TlsFiles, open_session
 from trusstouch.sim.sim_gripper import SimMember
 from trusstouch.skills.catalogue import load_catalogue
+
+Served = GripperNode | ClimberNode
 
 
 def tls_files(args: argparse.Namespace) -> TlsFiles | None:
@@ -26,7 +29,7 @@ def tls_files(args: argparse.Namespace) -> TlsFiles | None:
 
 
 def _serve(
-    args: argparse.Namespace, make_node: Callable[[zenoh.Session], GripperNode], what: str
+    args: argparse.Namespace, make_node: Callable[[zenoh.Session], Served], what: str
 ) -> int:
     """Open the session, run the node until SIGINT or SIGTERM, close everything."""
     stop = threading.Event()
@@ -40,7 +43,7 @@ def _serve(
         make_node(session) as node,
     ):
         print(
-            f"serving gripper {args.robot}/{args.gripper_id} ({what}) on "
+            f"serving {args.robot}/{getattr(args, 'gripper_id', 'climber')} ({what}) on "
             f"{', '.join(listen)}; Ctrl-C to stop",
             flush=True,
         )
@@ -64,6 +67,24 @@ def serve_sim(args: argparse.Namespace) -> int:
             session, members, args.robot, args.gripper_id, args.seed, args.real_time, args.gui
         ),
         f"simulator, {len(members)} members",
+    )
+
+
+def serve_climber(args: argparse.Namespace) -> int:
+    from trusstouch.drivers.climber_node import ClimberNode
+    from trusstouch.sim.truss import load_tower
+
+    mission = load_mission(args.mission)
+    if mission.start is None:
+        raise ValueError(f"{args.mission}: not a tower mission (world.tower and world.start)")
+    tower = load_tower(load_catalogue(), mission.tower_path())
+    s = mission.start
+    return _serve(
+        args,
+        lambda session: ClimberNode(
+            session, tower, (s.member, s.at, s.angle_deg), args.robot, args.seed, args.real_time
+        ),
+        f"climbing robot on {tower.id}, grippers end0 and end1",
     )
 
 

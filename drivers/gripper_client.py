@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import zenoh
@@ -22,10 +22,22 @@ from trusstouch.skills.tactile import Observation
 
 
 class ZenohRequest:
-    def __init__(self, client: ZenohGripper, op: str, replies: Any) -> None:
-        self.client, self.op, self.replies = client, op, replies
+    """One query in flight: ``alive()`` says whether its driver is still there,
+    ``on_reply`` takes the reply's body, ``on_cancel`` puts the driver in a known state."""
+
+    def __init__(
+        self,
+        op: str,
+        replies: Any,
+        alive: Callable[[], bool],
+        on_reply: Callable[[dict[str, Any]], None] = lambda body: None,
+        on_cancel: Callable[[], None] = lambda: None,
+    ) -> None:
+        self.op, self.replies = op, replies
+        self.alive, self.on_reply, self.on_cancel = alive, on_reply, on_cancel
         self.state = RequestState.PENDING
         self.observation: Observation | None = None
+        self.body: dict[str, Any] = {}
         self.error: str | None = None
 
     def _finish(self, state: RequestState, error: str | None = None) -> RequestState:
@@ -40,7 +52,7 @@ class ZenohRequest:
         except zenoh.ZError:  # the channel closed without a reply: timeout or no queryable
             return self._finish(RequestState.FAILED, f"driver lost: no reply to {self.op}")
         if reply is None:
-            if not self.client.driver_alive():
+            if not self.alive():
                 return self._finish(RequestState.FAILED, f"driver lost during {self.op}")
             return RequestState.PENDING
         if reply.err is not None:
@@ -54,16 +66,23 @@ class ZenohRequest:
             body = json.loads(reply.ok.payload.to_string())
             if "observation" in body:
                 self.observation = observation_from_json(body["observation"])
-            self.client.holding_state = bool(body["state"]["holding"])
+            self.on_reply(body)
+            self.body = body
         except (ValueError, KeyError, TypeError, ProtocolError) as e:
             return self._finish(RequestState.FAILED, f"malformed reply to {self.op}: {e}")
         return self._finish(RequestState.DONE)
 
+    def wait(self, limit_s: float) -> RequestState:
+        """Block until the request finishes (for synchronous queries)."""
+        deadline = time.monotonic() + limit_s
+        while self.poll() is RequestState.PENDING and time.monotonic() < deadline:
+            time.sleep(0.001)
+        return self.state
+
     def cancel(self) -> None:
         if self.state is RequestState.PENDING:
             self.state = RequestState.CANCELLED
-            if self.op == "grasp":
-                self.client.release()  # leave the gripper open: a known state
+            self.on_cancel()
 
 
 class ZenohGripper(Closeable):
@@ -104,7 +123,15 @@ class ZenohGripper(Closeable):
     def _request(self, op: str, body: dict[str, Any] | None = None) -> ZenohRequest:
         key = keys.gripper_request(self.robot, self.gripper_id, op)
         replies = self.session.get(key, payload=json.dumps(body or {}), timeout=self.timeout_s)
-        return ZenohRequest(self, op, replies)
+
+        def took(reply: dict[str, Any]) -> None:
+            self.holding_state = bool(reply["state"]["holding"])
+
+        def cancelled() -> None:
+            if op == "grasp":
+                self.release()  # leave the gripper open: a known state
+
+        return ZenohRequest(op, replies, self.driver_alive, took, cancelled)
 
     def grasp(self) -> ZenohRequest:
         return self._request("grasp")

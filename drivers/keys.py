@@ -39,3 +39,14 @@ def gripper_alive(robot: str, gripper_id: str) -> str:
 def sim_world(op: str) -> str:
     """Simulator world control: op is load, set_aoa or reset."""
     return f"{ROOT}/sim/world/{op}"
+
+
+def climber_request(robot: str, op: str) -> str:
+    """A climbing-robot request queryable: op is move, reachable, state or map. The robot's
+    two grippers are ``gripper/end0`` and ``gripper/end1``."""
+    return f"{ROOT}/{robot}/climber/request/{op}"
+
+
+def climber_end(end: int) -> str:
+    """The gripper id of a climbing robot's end 0 or 1."""
+    return f"end{end}"

@@ -21,7 +21,8 @@ Executor = Callable[[str, dict[str, Any]], dict[str, Any]]
 
 class GripperNode(Closeable):
     """Serve the gripper protocol for ``robot``/``gripper_id`` on ``session``; subclasses
-    say how a request is carried out. ``extra`` adds queryables (key -> parser, executor)."""
+    say how a request is carried out. ``extra`` adds queryables (key -> parser, executor);
+    nodes sharing one simulator share its ``lock``."""
 
     def __init__(
         self,
@@ -29,10 +30,11 @@ class GripperNode(Closeable):
         robot: str,
         gripper_id: str,
         extra: dict[str, tuple[str, Parser, Executor]] | None = None,
+        lock: threading.Lock | None = None,
     ) -> None:
         self.session = session
         self.robot, self.gripper_id = robot, gripper_id
-        self.lock = threading.Lock()
+        self.lock = lock or threading.Lock()
         self.served = 0
         self.refused = 0
         self.tactile = session.declare_publisher(keys.gripper_tactile(robot, gripper_id))

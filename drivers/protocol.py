@@ -17,6 +17,7 @@ from trusstouch.skills.tactile import Observation
 
 OPS = ("grasp", "release", "rotate", "status", "calibrate")
 WORLD_OPS = ("load", "set_aoa", "reset")
+CLIMBER_OPS = ("move", "reachable", "state", "map")
 MAX_PAYLOAD_BYTES = 64 * 1024
 MAX_SHIFT_DEG = 360.0
 
@@ -77,6 +78,26 @@ def parse_world_request(op: str, payload: bytes | None) -> dict[str, Any]:
             _number(body, "aoa_deg", 360.0)
     if op == "set_aoa":
         _number(body, "aoa_deg", 360.0)
+    return body
+
+
+def parse_climber_request(op: str, payload: bytes | None) -> dict[str, Any]:
+    """Validate a climbing-robot request: move ``{"member", "t"}``, map ``{"member"}``,
+    reachable and state ``{}`` (members are checked against the node's tower)."""
+    if op not in CLIMBER_OPS:
+        raise ProtocolError(
+            "unknown_op", f"unknown climber operation {op!r}; known: {list(CLIMBER_OPS)}"
+        )
+    body = _json_object(payload)
+    allowed = {"move": {"member", "t"}, "map": {"member"}}.get(op, set())
+    if set(body) != allowed:
+        raise ProtocolError("bad_payload", f"{op} takes {sorted(allowed)}, got {sorted(body)}")
+    if "member" in body and not isinstance(body["member"], str):
+        raise ProtocolError("bad_value", "member must be a name")
+    if op == "move":
+        t = _number(body, "t", 1.0)
+        if t < 0.0:
+            raise ProtocolError("bad_value", "t must lie in 0..1 along the member")
     return body
 
 

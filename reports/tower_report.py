@@ -45,11 +45,16 @@ class ClimbRecord:
 class MissionResult(Protocol):
     """What the report reads of a mission run (``bt.runner.RunResult``)."""
 
-    status: str
-    reason: str
-    ticks: int
-    sim_s: float
-    results: dict[str, Any]
+    @property
+    def status(self) -> str: ...
+    @property
+    def reason(self) -> str: ...
+    @property
+    def ticks(self) -> int: ...
+    @property
+    def sim_s(self) -> float: ...
+    @property
+    def results(self) -> dict[str, Any]: ...
 
 
 def step_rows(catalogue: Catalogue, record: ClimbRecord, steps: list[dict[str, Any]]) -> list[Any]:
@@ -128,7 +133,7 @@ def write_tower_report(
     fig = path_figure(record, out_dir / "tower_path.png")
     correct = sum(1 for r in rows if r[4] == "yes")
     grasps = [int(s["grasps"]) for s in steps]
-    summary = [
+    summary: list[list[object]] = [
         ["mission", mission_name],
         ["result", f"{result.status}: {result.reason}"],
         ["members climbed and recognised", f"{len(steps)}"],

@@ -158,7 +158,7 @@ class SimClimber:
         try:
             index = self._index(member)
         except KeyError as e:
-            return SimRequest(self.clock, now, error=str(e))
+            return SimRequest(self.clock, now, error=str(e.args[0]))
         if not 0.0 <= t <= 1.0:
             return SimRequest(self.clock, now, error=f"t = {t} is not along the member (0..1)")
         plan = self._plan_move(index, t)

@@ -7,11 +7,13 @@ from pathlib import Path
 
 from trusstouch.drivers import keys
 from trusstouch.drivers.protocol import (
+    CLIMBER_OPS,
     MAX_PAYLOAD_BYTES,
     MAX_SHIFT_DEG,
     OPS,
     WORLD_OPS,
     ProtocolError,
+    parse_climber_request,
     parse_request,
 )
 
@@ -28,6 +30,7 @@ def test_every_key_of_the_code_is_documented() -> None:
         keys.skill_snapshot("<robot>"),
     }
     code |= {keys.sim_world(op) for op in WORLD_OPS}
+    code |= {keys.climber_request("<robot>", op) for op in CLIMBER_OPS}
     assert code == documented
 
 
@@ -42,6 +45,11 @@ def test_error_codes_and_limits_match() -> None:
     ]:
         try:
             parse_request(op, payload)
+        except ProtocolError as e:
+            raised.add(e.code)
+    for op, payload in [("fly", b""), ("move", b"{}"), ("move", b'{"member": "h1.0", "t": 2}')]:
+        try:
+            parse_climber_request(op, payload)
         except ProtocolError as e:
             raised.add(e.code)
     assert raised <= table

@@ -1,0 +1,95 @@
+"""The zenoh climber client: the :class:`Climber` interface over the climber protocol.
+
+The robot's grippers are two :class:`ZenohGripper` clients (``end0``, ``end1``) on one
+session; the arm's requests are queries on ``climber/request/<op>``. The state the safety
+rule reads is asked for afresh every time: a stale copy must never let a gripper open.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from typing import Any
+
+import zenoh
+
+from trusstouch.drivers import keys
+from trusstouch.drivers.gripper_client import ZenohGripper, ZenohRequest
+from trusstouch.drivers.session import Closeable, TlsFiles, open_session
+from trusstouch.skills.climbing_safety import ClimbState
+from trusstouch.skills.gripper_interface import RequestState
+
+QUERY_TIMEOUT_S = 30.0
+"""Planning the turns round a member can take a while on the node."""
+
+
+class ClimberUnavailable(ConnectionError):
+    """The climber node did not answer a query it must answer (state, reachable, map)."""
+
+
+class ZenohClimber(Closeable):
+    def __init__(
+        self,
+        robot: str = "sim-robot",
+        connect: Sequence[str] = (),
+        timeout_s: float = QUERY_TIMEOUT_S,
+        session: zenoh.Session | None = None,
+        tls: TlsFiles | None = None,
+    ) -> None:
+        self.robot, self.timeout_s = robot, timeout_s
+        self._own = session is None
+        self.session = (
+            session if session is not None else open_session("client", connect=connect, tls=tls)
+        )
+        self.ends = tuple(
+            ZenohGripper(robot, keys.climber_end(e), timeout_s=timeout_s, session=self.session)
+            for e in (0, 1)
+        )
+
+    def _request(self, op: str, body: dict[str, Any] | None = None) -> ZenohRequest:
+        replies = self.session.get(
+            keys.climber_request(self.robot, op),
+            payload=json.dumps(body or {}),
+            timeout=self.timeout_s,
+        )
+        return ZenohRequest(op, replies, self.ends[0].driver_alive)
+
+    def _query(self, op: str, body: dict[str, Any] | None = None) -> dict[str, Any]:
+        req = self._request(op, body)
+        if req.wait(self.timeout_s + 1.0) is not RequestState.DONE:
+            raise ClimberUnavailable(f"climber {self.robot}: {op}: {req.error or 'no reply'}")
+        return req.body
+
+    def _climber(self) -> dict[str, Any]:
+        c = self._query("state")["climber"]
+        return {"root": int(c["root"]), "holding": c["holding"], "secure": c["secure"]}
+
+    @property
+    def root(self) -> int:
+        return int(self._climber()["root"])
+
+    @property
+    def state(self) -> ClimbState:
+        c = self._climber()
+        return ClimbState(
+            (bool(c["holding"][0]), bool(c["holding"][1])),
+            (bool(c["secure"][0]), bool(c["secure"][1])),
+        )
+
+    def gripper(self, end: int) -> ZenohGripper:
+        return self.ends[end]
+
+    def move_free(self, member: str, t: float) -> ZenohRequest:
+        return self._request("move", {"member": member, "t": t})
+
+    def reachable_shifts(self) -> list[float]:
+        return [float(s) for s in self._query("reachable")["shifts"]]
+
+    def map_member(self, member: str) -> str:
+        return str(self._query("map", {"member": member})["profile"])
+
+    def close(self) -> None:
+        for g in self.ends:
+            g.close()
+        if self._own:
+            self.session.close()

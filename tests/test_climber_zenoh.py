@@ -1,0 +1,106 @@
+"""The climbing robot over real zenoh sessions on loopback: `trusstouch serve climber` in
+its own process, the tower mission run against it, and its refusals."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from test_zenoh_drivers import Node, _free_port, _wait
+
+from trusstouch.bt.missions import load_mission
+from trusstouch.bt.runner import run_mission_over_zenoh
+from trusstouch.drivers import keys
+from trusstouch.drivers.climber_client import ZenohClimber
+from trusstouch.drivers.session import open_session
+from trusstouch.skills.gripper_interface import RequestState
+from trusstouch.skills.model import TactileModel
+
+MISSION = Path(__file__).parent / "data" / "small_tower_mission.yaml"
+
+
+class ClimberProcess(Node):
+    """`trusstouch serve climber` in a subprocess, as a router on a loopback port."""
+
+    def __init__(self, port: int) -> None:
+        super().__init__(port)
+        self.cmd = [
+            sys.executable,
+            "-m",
+            "trusstouch.cli.main",
+            "serve",
+            "climber",
+            "--listen",
+            self.endpoint,
+            "--mission",
+            str(MISSION),
+        ]
+
+
+@pytest.fixture
+def node() -> Iterator[ClimberProcess]:
+    n = ClimberProcess(_free_port()).start()
+    yield n
+    assert "requests served" in n.stop()
+
+
+def test_the_tower_mission_runs_against_the_climber_node(
+    node: ClimberProcess, small_model: TactileModel
+) -> None:
+    result = run_mission_over_zenoh(
+        load_mission(MISSION), small_model, [node.endpoint], max_s=240.0
+    )
+    assert result.status == "SUCCESS", result.reason
+    steps = result.results["/climb/steps"]
+    assert [s["member"] for s in steps] == ["h1.0", "d0.0a", "d1.0b", "h2.0"]
+    assert [s["recognised"] for s in steps] == [
+        "T50x50x6",
+        "L50x50x5",
+        "T50x50x6",
+        "L50x50x5",
+    ]
+
+
+def test_the_climber_node_refuses_what_it_must(node: ClimberProcess) -> None:
+    with ZenohClimber(connect=[node.endpoint], timeout_s=10.0) as climber:
+        assert climber.root == 0
+        assert climber.state.holding == (True, False)
+        assert climber.map_member("d0.0a") == "L50x50x5"
+        # The holding gripper stays shut: the other holds nothing.
+        refused = climber.gripper(0).release()
+        assert _wait(refused) is RequestState.FAILED
+        assert "state: denied: gripper 0 holds the robot" in str(refused.error)
+        unknown = climber.move_free("h9.9", 0.5)
+        assert _wait(unknown) is RequestState.FAILED
+        assert "bad_value" in str(unknown.error)
+        assert "h9.9" in str(unknown.error)
+        moved = climber.move_free("h1.0", 0.2)
+        assert _wait(moved, 60.0) is RequestState.DONE
+        assert climber.reachable_shifts()
+    with open_session("client", connect=[node.endpoint]) as session:
+        for op, payload in [("move", "{}"), ("move", '{"member": "h1.0", "t": 2}'), ("fly", "")]:
+            replies = list(
+                session.get(keys.climber_request("sim-robot", op), payload=payload, timeout=5)
+            )
+            if op == "fly":
+                assert replies == []  # no queryable answers an unknown op
+                continue
+            assert replies[0].err is not None
+            err = json.loads(replies[0].err.payload.to_string())
+            assert err["code"] in ("bad_payload", "bad_value")
+
+
+def test_serve_climber_needs_a_tower_mission(tmp_path: Path) -> None:
+    row = Path(__file__).parents[1] / "missions" / "inspect_row.yaml"
+    out = subprocess.run(
+        [sys.executable, "-m", "trusstouch.cli.main", "serve", "climber", "--mission", str(row)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert out.returncode == 2
+    assert "not a tower mission" in out.stderr
