@@ -108,6 +108,19 @@ def test_policies_choose_only_reachable_shifts(synthetic: TactileModel, name: st
                 k += round(rec.next_shift_deg / 30.0)
 
 
+def test_with_no_reachable_turn_the_recogniser_grasps_again_in_place(
+    synthetic: TactileModel,
+) -> None:
+    sensor = SensorModel.of(synthetic, aoa_step_deg=30.0)
+    rec = Recogniser(sensor, InfoGainPolicy(), reachable_shifts_deg=[], confidence=0.999999)
+    rec.start()
+    rec.observe(_obs(1, 2))  # A and B read alike here: not yet certain
+    assert not rec.done
+    assert rec.next_shift_deg == 0.0
+    rec.observe(_obs(1, 2))
+    assert rec.result.history[-1].shift_deg == 0.0  # the belief was not turned
+
+
 def test_info_gain_and_thesis_turn_to_where_members_differ(synthetic: TactileModel) -> None:
     sensor = SensorModel.of(synthetic, aoa_step_deg=30.0)
     for policy in (InfoGainPolicy(), ThesisPolicy(tau=0.15)):
