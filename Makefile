@@ -46,6 +46,7 @@ bench: env
 	$(BIN)/python bench/bench_inference.py
 	$(BIN)/python bench/bench_recognition.py
 	$(BIN)/python bench/bench_zenoh.py
+	$(BIN)/python bench/bench_climb.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info $(DEMO_DIR)

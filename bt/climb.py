@@ -42,6 +42,8 @@ from trusstouch.skills.model import TactileModel
 
 CLIMB = "/climb"
 HOLD_ATTEMPTS = 3
+LOOK_AGAIN_CONFIDENCE = 0.999
+"""A second look, after the first disagreed with the map, must be surer."""
 
 
 def _climber(name: str, kwargs: dict[str, Any]) -> Climber:
@@ -244,6 +246,28 @@ class RecordStep(StartStep):
         return Status.SUCCESS
 
 
+def _hold_securely(timeout_s: float) -> py_trees.behaviour.Behaviour:
+    """Secure? or (open, next reachable approach, turn, grasp again, secure?), three times."""
+    retry = py_trees.composites.Sequence(
+        "Regrasp to hold",
+        memory=True,
+        children=[
+            Release("Open", timeout_s=timeout_s),
+            NextHoldApproach(),
+            Rotate("Turn", timeout_s=timeout_s),
+            Grasp("Grasp again", timeout_s=timeout_s),
+            IsSecure("Secure now?"),
+        ],
+    )
+    return py_trees.decorators.Retry(
+        "Hold securely",
+        py_trees.composites.Selector(
+            "Secure or regrasp", memory=True, children=[IsSecure(), retry]
+        ),
+        num_failures=HOLD_ATTEMPTS,
+    )
+
+
 def create_climb_to_member(
     name: str = "Climb to member",
     member: str = "",
@@ -256,38 +280,41 @@ def create_climb_to_member(
     seed: int = 0,
 ) -> py_trees.behaviour.Behaviour:
     """Climb to ``member`` at ``at`` along it (0..1). ``expect`` overrides the profile the
-    climber's map gives the member."""
+    climber's map gives the member. When the first look does not find the mapped profile
+    (or fails), the robot opens and looks again, to ``LOOK_AGAIN_CONFIDENCE``."""
     if not member:
         raise ValueError("climb_to_member needs a member to climb to")
-    hold_retry = py_trees.composites.Sequence(
-        "Regrasp to hold",
-        memory=True,
-        children=[
-            Release("Open", timeout_s=timeout_s),
-            NextHoldApproach(),
-            Rotate("Turn", timeout_s=timeout_s),
-            Grasp("Grasp again", timeout_s=timeout_s),
-            IsSecure("Secure now?"),
-        ],
-    )
-    hold = py_trees.decorators.Retry(
-        "Hold securely",
-        py_trees.composites.Selector(
-            "Secure or regrasp", memory=True, children=[IsSecure(), hold_retry]
-        ),
-        num_failures=HOLD_ATTEMPTS,
-    )
+    looks = [
+        py_trees.composites.Sequence(
+            title,
+            memory=True,
+            children=[
+                *opening,
+                create_recognise_beam_subtree(
+                    "Recognise beam", None, policy, sure, budget, timeout_s, seed
+                ),
+                _hold_securely(timeout_s),
+                IsMappedMember("Is it the mapped member?", member, expect),
+            ],
+        )
+        for title, opening, sure in (
+            ("First look", [], confidence),
+            (
+                "Look again",
+                [Release("Open to look again", timeout_s=timeout_s)],
+                LOOK_AGAIN_CONFIDENCE,
+            ),
+        )
+    ]
     steps = py_trees.composites.Sequence(
         f"{name}: steps",
         memory=True,
         children=[
             StartStep(),
             MoveFreeGripper("Move the free gripper", member, at, timeout_s),
-            create_recognise_beam_subtree(
-                "Recognise beam", None, policy, confidence, budget, timeout_s, seed
+            py_trees.composites.Selector(
+                "Recognise the mapped member", memory=True, children=looks
             ),
-            hold,
-            IsMappedMember("Is it the mapped member?", member, expect),
             TransferLoad("Transfer the load", timeout_s),
             RecordStep("Record the step", member),
         ],

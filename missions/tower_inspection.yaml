@@ -27,5 +27,5 @@ tree:
          remap: {member: /inspection/member_6, aoa_deg: /inspection/aoa_6}}
       - {skill: climb_to_member, name: Climb to d2.0b, params: {member: d2.0b, at: 0.8},
          remap: {member: /inspection/member_7, aoa_deg: /inspection/aoa_7}}
-      - {skill: climb_to_member, name: Climb to h2.3, params: {member: h2.3, at: 0.8},
+      - {skill: climb_to_member, name: Climb to h2.3, params: {member: h2.3, at: 0.5},
          remap: {member: /inspection/member_8, aoa_deg: /inspection/aoa_8}}

@@ -40,7 +40,8 @@ class ArmGeometry:
     """The open gripper's envelope: across, along the approach (fingers and housing),
     along the member; it spans from 0.10 m below the palm face to the housing's back."""
     joint_speed_dps: float = 60.0
-    limits_deg: tuple[float, ...] = (175, 175, 150, 165, 150, 175, 175)
+    limits_deg: tuple[float, ...] = (270, 175, 160, 150, 160, 175, 270)
+    """The rolls turn three quarters either way (a cable wrap), the others less than half."""
 
     @property
     def axes(self) -> tuple[tuple[float, float, float], ...]:
@@ -67,6 +68,12 @@ CLEARANCE_M = 0.005
 EXTEND_RAD = np.deg2rad(20.0)
 """The longest joint step of the path planner's trees."""
 SHORTCUTS = 40
+SELF_PAIRS = tuple((i, j) for i in range(8) for j in range(i + 3, 8))
+"""Capsules (root gripper, six links, tip gripper) that can fold onto each other: those
+three or more apart along the chain (nearer ones meet only at their joint housings)."""
+GRIPPER_CAPSULES = tuple((x, -0.075, 0.015, 0.025) for x in (-0.055, 0.0, 0.055))
+"""A gripper as three capsules along its approach (across offset, from, to, radius): they
+fill the 160 x 140 x 50 mm envelope of its fingers and housing."""
 
 
 @dataclass(frozen=True)
@@ -220,7 +227,9 @@ class Arm:
                     residualThreshold=1e-6,
                     physicsClientId=self.client,
                 )
-                q = (np.asarray(sol[:N_JOINTS]) + np.pi) % (2 * np.pi) - np.pi
+                # Of the turns that give the same pose, the one nearest the reference.
+                raw = np.asarray(sol[:N_JOINTS])
+                q = near + (raw - near + np.pi) % (2 * np.pi) - np.pi
                 self.set_joints(q)
             if np.any(np.abs(q) > self.limits) or not self._at(target):
                 continue
@@ -295,11 +304,43 @@ class Arm:
                     self.body, body, CLEARANCE_M, linkIndexA=link, physicsClientId=cl
                 ):
                     return f"{_link_name(link)} hits {self.truss.tower.members[j].name}"
-        for a, b in ((-1, TIP), (-1, 5), (-1, 6), (TIP, 0), (TIP, 1)):
-            if pb.getClosestPoints(
-                self.body, self.body, 0.0, linkIndexA=a, linkIndexB=b, physicsClientId=cl
-            ):
-                return f"{_link_name(a)} hits {_link_name(b)}"
+        return self._self_hit()
+
+    def _capsules(self) -> list[list[tuple[Vec, Vec, float]]]:
+        """The robot as groups of capsules (segment ends, radius) along the chain: the root
+        gripper, the six arm links between the joints, the tip gripper. (Bullet does not
+        measure a body against itself, so the arm's folding is checked here.)"""
+        cl = self.client
+        p = self.joint_positions()
+        pos, orn = pb.getBasePositionAndOrientation(self.body, physicsClientId=cl)
+        tip = pb.getLinkState(self.body, TIP, computeForwardKinematics=True, physicsClientId=cl)
+        grippers = []
+        for origin, quat in ((pos, orn), (tip[4], tip[5])):
+            rot = np.asarray(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)
+            o = np.asarray(origin)
+            grippers.append(
+                [
+                    (o + rot @ np.array([x, y0, 0.0]), o + rot @ np.array([x, y1, 0.0]), r)
+                    for x, y0, y1, r in GRIPPER_CAPSULES
+                ]
+            )
+        links = [[(p[k], p[k + 1], self.geometry.link_half_m)] for k in range(1, N_JOINTS)]
+        return [grippers[0], *links, grippers[1]]
+
+    def _self_hit(self) -> str | None:
+        groups = self._capsules()
+        names = [
+            "the holding gripper",
+            *(f"arm link {k}" for k in range(1, N_JOINTS)),
+            "the free gripper",
+        ]
+        pairs = [(i, j, a, b) for i, j in SELF_PAIRS for a in groups[i] for b in groups[j]]
+        ends = np.asarray([[a[0], a[1], b[0], b[1]] for _, _, a, b in pairs])
+        reach = np.asarray([a[2] + b[2] for _, _, a, b in pairs])
+        hit = np.flatnonzero(_segment_distances(*ends.transpose(1, 0, 2)) < reach)
+        if hit.size:
+            i, j = pairs[int(hit[0])][:2]
+            return f"{names[i]} hits {names[j]}"
         return None
 
     def path_collision(
@@ -408,3 +449,23 @@ def _link_name(link: int) -> str:
     if link == TIP:
         return "the free gripper"
     return f"arm link {link}"
+
+
+def _segment_distances(p0: Vec, p1: Vec, q0: Vec, q1: Vec) -> Vec:
+    """The least distances between segments p0-p1 and q0-q1, row by row (n x 3 arrays)."""
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a = np.einsum("ij,ij->i", d1, d1)
+    e = np.einsum("ij,ij->i", d2, d2)
+    b = np.einsum("ij,ij->i", d1, d2)
+    c = np.einsum("ij,ij->i", d1, r)
+    f = np.einsum("ij,ij->i", d2, r)
+    denom = a * e - b * b
+    s = np.where(denom > 1e-12, np.clip((b * f - c * e) / np.maximum(denom, 1e-12), 0, 1), 0.0)
+    t = (b * s + f) / np.maximum(e, 1e-12)
+    safe_a = np.maximum(a, 1e-12)
+    s = np.where(
+        t < 0, np.clip(-c / safe_a, 0, 1), np.where(t > 1, np.clip((b - c) / safe_a, 0, 1), s)
+    )
+    t = np.clip(t, 0, 1)
+    gap = p0 + d1 * s[:, None] - (q0 + d2 * t[:, None])
+    return np.asarray(np.linalg.norm(gap, axis=1))

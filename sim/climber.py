@@ -25,6 +25,8 @@ from trusstouch.skills.tactile import Observation
 
 RETRACT_M = 0.15
 """How far the open gripper backs off along its approach before it moves elsewhere."""
+STRAIGHT_STEPS = 6
+"""A full straight approach or retreat: RETRACT_M in 25 mm steps."""
 MIN_RETRACT_STEPS = 3
 """At least this many 25 mm steps back (75 mm) before the gripper may move sideways: the
 open fingers then clear the member."""
@@ -82,7 +84,8 @@ class _Ring:
     backed-off joint waypoints round to it and the joints of the grasp there."""
 
     route: dict[float, list[Vec]] = field(default_factory=dict)
-    grasp: dict[float, Vec] = field(default_factory=dict)
+    grasp: dict[float, list[Vec]] = field(default_factory=dict)
+    """The straight approach's waypoints from the backed-off pose to the grasp."""
 
 
 class SimClimber:
@@ -245,14 +248,11 @@ class SimClimber:
         waypoints = [q0]
         if source is not None:
             allowed = self._allowed(source[0])
-            here = self.pose(*source)
-            for way in self._retreats(here):
-                back = arm.line(q0, here, way, allowed)
-                if len(back) >= MIN_RETRACT_STEPS:
-                    waypoints += back
-                    break
-            else:
+            here = arm.tip_pose()
+            back = self._retreat(q0, here, allowed)
+            if back is None:
                 return "cannot back the free gripper off its member"
+            waypoints += back
         start = waypoints[-1]
         candidates: list[tuple[float, float, Vec]] = []
         for angle in aoa_grid(STEP_DEG):
@@ -267,7 +267,7 @@ class SimClimber:
         for _, angle, q in sorted(candidates, key=lambda c: c[:2])[:PLANNED_APPROACHES]:
             target = self.pose(index, t, angle)
             out = arm.line(q, target, target.backed_off(RETRACT_M), self._allowed(index))
-            if len(out) < MIN_RETRACT_STEPS:
+            if len(out) < MIN_RETRACT_STEPS or not self._clear(out[-1]):
                 continue
             seed = np.random.SeedSequence([self.seed, index, round(angle) % 360, self.grasps])
             transfer = arm.plan(start, out[-1], self._allowed(None), seed)
@@ -276,6 +276,26 @@ class SimClimber:
             reasons.append(f"no path round the truss to approach {angle:+.0f} deg")
         why = reasons[0] if reasons else "no clear backed-off pose"
         return f"{name} at t = {t:.2f}: no collision-free path ({why})"
+
+    def _retreat(self, q0: Vec, here: Pose, allowed: set[tuple[int, int]]) -> list[Vec] | None:
+        """Joint waypoints off the member the free gripper is at, ending clear of it: a
+        straight line back (or sliding, or turned), else a planned path to a backed-off
+        pose on which the open fingers may brush the member they leave."""
+        for way in self._retreats(here):
+            back = self.arm.line(q0, here, way, allowed)
+            if len(back) >= MIN_RETRACT_STEPS and self._clear(back[-1]):
+                return back
+        seed = np.random.SeedSequence([self.seed, self.grasps, 7])
+        for way in self._retreats(here):
+            for goal in self.arm.solutions(way, q0, self._allowed(None), starts=16)[:3]:
+                path = self.arm.plan(q0, goal, allowed, seed, max_nodes=300)
+                if path is not None:
+                    return path
+        return None
+
+    def _clear(self, q: Vec) -> bool:
+        """Whether the free gripper at ``q`` is clear of every member (off its member)."""
+        return self.arm.collision(q, self._allowed(None)) is None
 
     @staticmethod
     def _retreats(here: Pose) -> list[Pose]:
@@ -299,24 +319,25 @@ class SimClimber:
         index, t, a0 = here
         ring = _Ring()
         q_here = arm.q.copy()
-        back = self.pose(index, t, a0).backed_off(RETRACT_M)
-        pre0 = arm.solve(back, q_here, self._allowed(None))
-        if pre0 is not None and arm.path_collision(q_here, pre0, self._allowed(index)) is None:
+        near = self._allowed(index)
+        out = self._retreat(q_here, arm.tip_pose(), near)
+        if out is not None:
             for direction in (1.0, -1.0):
-                route = [pre0]
+                route = list(out)
                 for k in range(1, round(360 / STEP_DEG)):
                     angle = float(wrap_aoa(a0 + direction * STEP_DEG * k))
                     target = self.pose(index, t, angle)
+                    back = target.backed_off(RETRACT_M)
                     prev = route[-1]
-                    pre = arm.solve(target.backed_off(RETRACT_M), prev, self._allowed(None), 2)
+                    pre = arm.solve(back, prev, self._allowed(None), 2)
                     if pre is None or arm.path_collision(prev, pre, self._allowed(None)):
                         break
                     route = [*route, pre]
-                    q = arm.solve(target, pre, self._allowed(index), 2)
-                    if q is None or arm.path_collision(pre, q, self._allowed(index)):
-                        continue
+                    closing = arm.line(pre, back, target, near)
+                    if len(closing) < STRAIGHT_STEPS:
+                        continue  # passed on the way round: no straight approach here
                     if angle not in ring.route or len(route) < len(ring.route[angle]):
-                        ring.route[angle], ring.grasp[angle] = route, q
+                        ring.route[angle], ring.grasp[angle] = route, closing
         arm.set_joints(q_here)
         self._ring = ring
         return ring
@@ -329,7 +350,7 @@ class SimClimber:
         target = float(wrap_aoa(here[2] + shift_deg))
         if target not in ring.route:
             return f"the arm cannot turn the gripper {shift_deg:+.0f} deg about this member"
-        return target, [*ring.route[target], ring.grasp[target]]
+        return target, [*ring.route[target], *ring.grasp[target]]
 
     def _place(self, end: int) -> None:
         here = self.at[end]
@@ -350,11 +371,10 @@ class SimClimber:
         symmetric, so the same pose read from the other end is the joints reversed (the yaw
         joints, whose axis the half turn between the grippers keeps, change sign)."""
         new = 1 - self._root
-        here = self.at[new]
-        assert here is not None
         q = self.arm.q[::-1] * REVERSED_SIGNS
+        tip = self.arm.tip_pose()  # where the gripper really is (IK is within 2 mm, 1.5 deg)
         self._root = new
-        self.arm.set_root(self.pose(*here))
+        self.arm.set_root(tip)
         self.arm.set_joints(q)
         self._ring = None
         self._log_hold()
