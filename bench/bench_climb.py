@@ -34,13 +34,14 @@ MISSION = Path(__file__).resolve().parents[1] / "missions" / "tower_inspection.y
 
 
 def every_member(arm: Arm, q: np.ndarray, allowed: set[tuple[int, int]]) -> bool:
-    """The exhaustive collision query the broadphase replaces (for the ratio)."""
+    """The exhaustive collision query the broadphase replaces (for the ratio; the arm's
+    self-collision check is the same in both)."""
     arm.set_joints(q)
     for j, body in enumerate(arm.truss.bodies):
         for c in pb.getClosestPoints(arm.body, body, CLEARANCE_M, physicsClientId=arm.client):
             if (int(c[3]), j) not in allowed:
                 return True
-    return False
+    return arm._self_hit() is not None
 
 
 def timed(fn: object, n: int) -> float:
