@@ -164,6 +164,18 @@ def build_parser() -> argparse.ArgumentParser:
         "--real-time", action="store_true", help="answer after each motion's simulated duration"
     )
 
+    p = serve.add_parser(
+        "mavlink", help="the ground-station link (MAVLink 2) over the embedded simulator"
+    )
+    p.add_argument("--device", default="udpin:0.0.0.0:14550", help="a pymavlink address")
+    p.add_argument("--model", type=Path, required=True, help="model file (trusstouch train)")
+    p.add_argument("--member", default="T50x50x6", help="the member the gripper is at")
+    p.add_argument("--aoa", type=float, default=180.0)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--system-id", type=int, default=1)
+    p.add_argument("--component-id", type=int, default=191, help="191: onboard computer")
+    p.add_argument("--signing-key", type=Path, help="a file of 32 bytes: MAVLink 2 signing")
+
     p = serve.add_parser("gripper", help="bridge a real gripper's serial link to zenoh")
     p.add_argument("--serial", required=True, help="serial port, e.g. /dev/ttyACM0")
     p.add_argument("--baud", type=int, default=115200)
@@ -268,6 +280,7 @@ def _run(args: argparse.Namespace) -> int:
         return {
             "sim": serve.serve_sim,
             "climber": serve.serve_climber,
+            "mavlink": serve.serve_mavlink,
             "gripper": serve.serve_gripper,
         }[args.command](args)
     if args.area == "mission":

@@ -98,3 +98,46 @@ def serve_gripper(args: argparse.Namespace) -> int:
         ),
         f"serial {args.serial}",
     )
+
+
+def serve_mavlink(args: argparse.Namespace) -> int:
+    """The ground-station link on ``--device``: recognise commands run on the embedded
+    simulator's gripper at ``--member``/``--aoa`` until SIGINT or SIGTERM."""
+    import time
+
+    from trusstouch.bt.recognise_job import RecogniseJob
+    from trusstouch.drivers.mavlink_link import GroundLink
+    from trusstouch.sim.grasp import GraspWorld
+    from trusstouch.sim.gripper_description import load_gripper
+    from trusstouch.sim.sim_gripper import SimClock, SimGripper
+    from trusstouch.skills.model import TactileModel
+
+    model = TactileModel.load(args.model)
+    member = SimMember(load_catalogue().member(args.member), args.aoa)
+    key = None if args.signing_key is None else args.signing_key.read_bytes()
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    with GraspWorld(load_gripper()) as world:
+
+        def recognise() -> RecogniseJob:
+            clock = SimClock()
+            gripper = SimGripper(world, [member], clock, seed=args.seed)
+            return RecogniseJob(gripper, model, clock, lambda: clock.advance(0.05))
+
+        link = GroundLink(
+            args.device, recognise, args.system_id, args.component_id, signing_key=key
+        )
+        try:
+            print(
+                f"serving MAVLink on {args.device} as system {args.system_id} component "
+                f"{args.component_id} ({'signed' if key else 'unsigned'}); Ctrl-C to stop",
+                flush=True,
+            )
+            while not stop.is_set():
+                link.step()
+                time.sleep(0.005)
+        finally:
+            link.close()
+    print(f"stopped: {link.counts}")
+    return 0

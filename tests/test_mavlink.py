@@ -3,7 +3,10 @@ under the safety rule, a recognition with progress, repeats, bad targets and gar
 
 from __future__ import annotations
 
+import signal
 import socket
+import subprocess
+import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -183,3 +186,53 @@ def test_signing_rejects_and_counts_unsigned_and_wrongly_signed() -> None:
             GroundLink(f"udpin:127.0.0.1:{_port()}", _no_job, signing_key=b"short")
     finally:
         robot.close()
+
+
+def test_serve_mavlink_answers_a_ground_station(small_model: TactileModel, tmp_path: Path) -> None:
+    model_path = small_model.save(tmp_path / "small.model")
+    port = _port()
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "trusstouch.cli.main",
+            "serve",
+            "mavlink",
+            "--device",
+            f"udpin:127.0.0.1:{port}",
+            "--model",
+            str(model_path),
+            "--system-id",
+            "7",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+    )
+    gcs = mavutil.mavlink_connection(
+        f"udpout:127.0.0.1:{port}", source_system=255, source_component=190, dialect="common"
+    )
+    try:
+        assert proc.stdout is not None
+        assert b"serving MAVLink" in proc.stdout.readline()
+        gcs.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        beat = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=10)
+        assert beat is not None
+        assert beat.get_srcSystem() == 7
+        assert beat.type == mav.MAV_TYPE_ONBOARD_CONTROLLER
+        _command(gcs, CMD_RECOGNISE, confirmation=1, target=7)
+        results: list[int] = []
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not {
+            mav.MAV_RESULT_ACCEPTED,
+            mav.MAV_RESULT_FAILED,
+        } & set(results):
+            m = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=1)
+            if m is not None and m.command == CMD_RECOGNISE:
+                results.append(m.result)
+        assert results[0] == mav.MAV_RESULT_IN_PROGRESS
+        assert results[-1] == mav.MAV_RESULT_ACCEPTED  # T50 at 180 deg, the default
+    finally:
+        gcs.close()
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=20)
+    assert b"stopped" in out
