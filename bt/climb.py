@@ -19,6 +19,7 @@ hangs on the gripper that held it.
 
 from __future__ import annotations
 
+import abc
 import time
 from collections.abc import Callable
 from typing import Any
@@ -68,8 +69,9 @@ class ClimberAction(GripperAction):
         assert self.climber is not None
         return self.request_from(self.climber)
 
+    @abc.abstractmethod
     def request_from(self, climber: Climber) -> Request:
-        raise NotImplementedError
+        """Start this action's request to the climber."""
 
 
 class MoveFreeGripper(ClimberAction):

@@ -25,7 +25,12 @@ from trusstouch.reports.dataset_plots import pattern_pair_figure, summed_fsr_fig
 from trusstouch.reports.grasp_figure import show_grasp
 from trusstouch.reports.html import Section, write_report
 from trusstouch.reports.realism import realism_report
-from trusstouch.reports.tower_report import ClimbRecord, step_rows, write_tower_report
+from trusstouch.reports.tower_report import (
+    STEP_HEADER,
+    ClimbRecord,
+    step_rows,
+    write_tower_report,
+)
 from trusstouch.sim.collect import collect
 from trusstouch.sim.grasp import GraspWorld
 from trusstouch.sim.gripper_description import load_gripper
@@ -44,19 +49,6 @@ INTRO = (
     "target set #{target}, its realism check, the trained model and the recognition study."
 )
 DEFAULT_MISSION = Path("missions/tower_inspection.yaml")
-TOWER_HEADER = (
-    "#",
-    "member",
-    "truth",
-    "recognised",
-    "correct",
-    "true AoA",
-    "AoA",
-    "AoA error",
-    "confidence",
-    "grasps",
-    "time (s)",
-)
 
 
 EXAMPLE_GRASPS = (("L50x50x5", 40.0), ("T50x50x6", 0.0), ("IPE80", 90.0), ("SHS50x50x4", 30.0))
@@ -170,7 +162,7 @@ def run_demo(
                     "<code>mission.jsonl</code>. "
                     "<a href='tower/tower.html'>The inspection report</a>."
                 ],
-                [(TOWER_HEADER, tower_rows)],
+                [(STEP_HEADER, tower_rows)],
                 images=["tower/tower_path.png"],
             ),
             Section(

@@ -16,6 +16,20 @@ from trusstouch.sim.climber import SimClimber
 from trusstouch.sim.truss import Tower
 from trusstouch.skills.catalogue import Catalogue
 
+STEP_HEADER = (
+    "#",
+    "member",
+    "truth",
+    "recognised",
+    "correct",
+    "true AoA",
+    "AoA",
+    "AoA error",
+    "confidence",
+    "grasps",
+    "time (s)",
+)
+"""The columns of :func:`step_rows`."""
 KIND_COLOURS = {"l": "#555555", "h": "#2b6cb0", "d": "#9c9c9c"}
 
 
@@ -160,24 +174,7 @@ def write_tower_report(
                     "of the grasp that came to hold the robot. The AoA error is up to the "
                     "section's symmetry."
                 ],
-                [
-                    (
-                        (
-                            "#",
-                            "member",
-                            "truth",
-                            "recognised",
-                            "correct",
-                            "true AoA",
-                            "AoA",
-                            "AoA error",
-                            "confidence",
-                            "grasps",
-                            "time (s)",
-                        ),
-                        rows,
-                    )
-                ],
+                [(STEP_HEADER, rows)],
             ),
             Section("The path on the tower", images=[fig.name]),
         ],

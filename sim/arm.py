@@ -54,10 +54,6 @@ class ArmGeometry:
         s, lo = self.short_m, self.long_m
         return (self.wrist_m, s, s, lo, lo, s, s, self.wrist_m)
 
-    @property
-    def reach_m(self) -> float:
-        return float(sum(self.offsets_m))
-
 
 N_JOINTS = 7
 TIP = N_JOINTS  # link index of the tip gripper (fixed to the last roll link)

@@ -55,17 +55,6 @@ class ClimberFaults:
 
 
 @dataclass(frozen=True)
-class Placement:
-    """Where a gripper was put: the path drawn in the report."""
-
-    end: int
-    member: str
-    t: float
-    angle_deg: float
-    position: tuple[float, float, float]
-
-
-@dataclass(frozen=True)
 class Hold:
     """A gripper that came to hold the robot alone: the truth the report compares with."""
 
@@ -117,13 +106,11 @@ class SimClimber:
         """Per end: (member index, t, frame angle) of the member it is at, or None."""
         self.grasps = 0
         self.denied = 0
-        self.placements: list[Placement] = []
         self._ring: _Ring | None = None
         name, t, angle = start
         index = self._index(name)
         self.at[0] = (index, t, float(angle))
         self.arm.set_root(self.pose(index, t, angle))
-        self._place(0)
         self.holds: list[Hold] = []
         self._log_hold()
         self._park()
@@ -173,7 +160,6 @@ class SimClimber:
             self.arm.set_joints(path[-1])
             self.at[free] = (index, t, angle)
             self._ring = None
-            self._place(free)
 
         return SimRequest(self.clock, now + self.arm.motion_s(self.arm.q, *path), on_done=arrived)
 
@@ -352,20 +338,6 @@ class SimClimber:
             return f"the arm cannot turn the gripper {shift_deg:+.0f} deg about this member"
         return target, [*ring.route[target], *ring.grasp[target]]
 
-    def _place(self, end: int) -> None:
-        here = self.at[end]
-        assert here is not None
-        pose = self.pose(*here)
-        self.placements.append(
-            Placement(
-                end,
-                self.names[here[0]],
-                here[1],
-                here[2],
-                (float(pose.position[0]), float(pose.position[1]), float(pose.position[2])),
-            )
-        )
-
     def reroot(self) -> None:
         """The free gripper now holds the robot alone: make it the arm's root. The arm is
         symmetric, so the same pose read from the other end is the joints reversed (the yaw
@@ -466,7 +438,6 @@ class SimClimber:
             self.arm.set_joints(path[-1])
             self.at[end] = (here[0], here[1], angle)
             self._ring = None
-            self._place(end)
 
         # A cancelled rotation is taken as not made: the arm returns to its start pose.
         return SimRequest(self.clock, now + self.arm.motion_s(self.arm.q, *path), on_done=turned)
