@@ -77,6 +77,91 @@ def jsonl_sink(log: IO[str]) -> Sink:
     return write
 
 
+class MissionRun:
+    """A mission's tree ticked one step at a time, so that a loop can interleave other work
+    (the ground-station link) and pause or abort it. Set up with ``drivers`` (``gripper=``,
+    and ``climber=`` on a climbing robot); each tick's changed nodes and belief go to every
+    sink (a JSONL log, a zenoh publisher)."""
+
+    def __init__(
+        self,
+        mission: Mission,
+        model: TactileModel,
+        drivers: dict[str, Any],
+        clock: Callable[[], float],
+        sinks: Sequence[Sink] = (),
+        max_s: float = 600.0,
+    ) -> None:
+        py_trees.blackboard.Blackboard.clear()
+        self.clock, self.sinks, self.max_s = clock, sinks, max_s
+        self.start = clock()
+        self.root = build_tree(mission)
+        self.tree = py_trees.trees.BehaviourTree(self.root)
+        self.tree.setup(clock=clock, model=model, **drivers)
+        self.ticks = 0
+        self._last: dict[Any, str] = {}
+        self._result: RunResult | None = None
+
+    @property
+    def progress(self) -> int:
+        """The share (0-100) of the mission's top-level steps done."""
+        steps = self.root.children or [self.root]
+        done = sum(c.status is Status.SUCCESS for c in steps)
+        return min(99, round(100 * done / len(steps))) if self._result is None else 100
+
+    def tick(self) -> RunResult | None:
+        """Tick once: None while the mission runs, then its result (every call after)."""
+        if self._result is not None:
+            return self._result
+        if self.clock() - self.start >= self.max_s:
+            self.root.stop(Status.INVALID)
+            return self._finish("RUNNING", f"ran out of time ({self.max_s:.0f} s)")
+        self.tree.tick()
+        self.ticks += 1
+        self._log()
+        if self.root.status is Status.SUCCESS:
+            return self._finish("SUCCESS", "mission complete")
+        if self.root.status is Status.FAILURE:
+            storage = py_trees.blackboard.Blackboard.storage
+            failure = storage.get(f"{CLIMB}/failure") or storage.get(f"{NAMESPACE}/failure")
+            return self._finish("FAILURE", str(failure or self.root.feedback_message))
+        return None
+
+    def abort(self, reason: str) -> RunResult:
+        """Preempt the tree (every running leaf cancels its request) and end ABORTED."""
+        if self._result is None:
+            self.root.stop(Status.INVALID)
+            self._finish("ABORTED", f"aborted: {reason}")
+        assert self._result is not None
+        return self._result
+
+    def _log(self) -> None:
+        changed = []
+        for node in self.root.iterate():
+            status = node.status.value
+            if self._last.get(node.id) != status:
+                self._last[node.id] = status
+                changed.append(
+                    {"node": node.name, "status": status, "message": node.feedback_message}
+                )
+        if changed:
+            entry = {
+                "tick": self.ticks,
+                "time_s": round(self.clock() - self.start, 3),
+                "changed": changed,
+                "belief": _belief_snapshot(py_trees.blackboard.Blackboard()),
+            }
+            for sink in self.sinks:
+                sink(entry)
+
+    def _finish(self, status: str, reason: str) -> RunResult:
+        storage = py_trees.blackboard.Blackboard.storage
+        results = {k: _jsonable(v) for k, v in storage.items() if not k.startswith(NAMESPACE)}
+        self.tree.shutdown()
+        self._result = RunResult(status, reason, self.ticks, self.clock() - self.start, results)
+        return self._result
+
+
 def tick_mission(
     mission: Mission,
     model: TactileModel,
@@ -88,63 +173,21 @@ def tick_mission(
     on_tick: Callable[[int], None] | None = None,
     abort: Callable[[], str | None] | None = None,
 ) -> RunResult:
-    """Tick the mission's tree, set up with ``drivers`` (``gripper=``, and ``climber=`` on a
-    climbing robot), until it succeeds or fails (or ``max_s`` on ``clock`` passes), calling
-    ``wait()`` between ticks; each tick's changed nodes and belief go to every sink (a JSONL
-    log, a zenoh publisher), and ``on_tick(tick)`` runs after every tick. When ``abort()``
-    gives a reason the tree is stopped (running behaviours cancel their requests) and the
-    run ends ABORTED."""
-    py_trees.blackboard.Blackboard.clear()
-    start = clock()
-    root = build_tree(mission)
-    tree = py_trees.trees.BehaviourTree(root)
-    tree.setup(clock=clock, model=model, **drivers)
-    last: dict[Any, str] = {}
-    ticks = 0
-    aborted = None
-    while clock() - start < max_s:
-        aborted = abort() if abort is not None else None
-        if aborted is not None:
-            root.stop(Status.INVALID)  # preempt: every running leaf cancels its request
-            break
-        tree.tick()
-        ticks += 1
-        changed = []
-        for node in root.iterate():
-            status = node.status.value
-            if last.get(node.id) != status:
-                last[node.id] = status
-                changed.append(
-                    {"node": node.name, "status": status, "message": node.feedback_message}
-                )
-        if changed:
-            entry = {
-                "tick": ticks,
-                "time_s": round(clock() - start, 3),
-                "changed": changed,
-                "belief": _belief_snapshot(py_trees.blackboard.Blackboard()),
-            }
-            for sink in sinks:
-                sink(entry)
-        if on_tick is not None:
-            on_tick(ticks)
-        if root.status in (Status.SUCCESS, Status.FAILURE):
-            break
+    """Run the mission to its end (:class:`MissionRun`), calling ``wait()`` between ticks
+    and ``on_tick(tick)`` after each; when ``abort()`` gives a reason the run ends
+    ABORTED."""
+    run = MissionRun(mission, model, drivers, clock, sinks, max_s)
+    while True:
+        reason = abort() if abort is not None else None
+        if reason is not None:
+            return run.abort(reason)
+        before = run.ticks
+        result = run.tick()
+        if on_tick is not None and run.ticks > before:
+            on_tick(run.ticks)
+        if result is not None:
+            return result
         wait()
-    storage = py_trees.blackboard.Blackboard.storage
-    failure = storage.get(f"{CLIMB}/failure") or storage.get(f"{NAMESPACE}/failure")
-    results = {k: _jsonable(v) for k, v in storage.items() if not k.startswith(NAMESPACE)}
-    if aborted is not None:
-        status, reason = "ABORTED", f"aborted: {aborted}"
-    elif root.status is Status.SUCCESS:
-        reason = "mission complete"
-    elif root.status is Status.FAILURE:
-        reason = str(failure or root.feedback_message)
-    else:
-        reason = f"ran out of time ({max_s:.0f} s)"
-    tree.shutdown()
-    status = status if aborted is not None else root.status.value
-    return RunResult(status, reason, ticks, clock() - start, results)
 
 
 def run_mission(

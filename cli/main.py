@@ -165,12 +165,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
 
     p = serve.add_parser(
-        "mavlink", help="the ground-station link (MAVLink 2) over the embedded simulator"
+        "mavlink", help="the ground-station link (MAVLink 2) to the simulated climbing robot"
     )
     p.add_argument("--device", default="udpin:0.0.0.0:14550", help="a pymavlink address")
     p.add_argument("--model", type=Path, required=True, help="model file (trusstouch train)")
-    p.add_argument("--member", default="T50x50x6", help="the member the gripper is at")
-    p.add_argument("--aoa", type=float, default=180.0)
+    p.add_argument(
+        "--mission", type=Path, required=True, help="a tower mission: the robot and its route"
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--system-id", type=int, default=1)
     p.add_argument("--component-id", type=int, default=191, help="191: onboard computer")
@@ -180,6 +181,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--serial", required=True, help="serial port, e.g. /dev/ttyACM0")
     p.add_argument("--baud", type=int, default=115200)
     _add_node(p, robot="robot")
+
+    p = sub.add_parser(
+        "gcs",
+        help="MAVProxy as the ground station, decoding the trusstouch dialect",
+        description="Options after `gcs` go to MAVProxy, e.g. "
+        "`trusstouch gcs --master=udpout:ROBOT:14550`.",
+    )
 
     mission = sub.add_parser("mission", help="mission files").add_subparsers(
         dest="command", required=True
@@ -274,6 +282,10 @@ def _run(args: argparse.Namespace) -> int:
         return 0
     if args.area == "train":
         return _train(args)
+    if args.area == "gcs":
+        from trusstouch.drivers.mavlink_dialect import run_mavproxy
+
+        return run_mavproxy(args.mavproxy)
     if args.area == "serve":
         from trusstouch.cli import serve_commands as serve
 
@@ -338,7 +350,12 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args, rest = parser.parse_known_args(argv)
+    if args.area == "gcs":
+        args.mavproxy = rest  # MAVProxy's own options
+    elif rest:
+        parser.error(f"unrecognized arguments: {' '.join(rest)}")
     try:
         return _run(args)
     except (CatalogueError, DatasetError, ModelError, ValueError, OSError) as e:

@@ -101,37 +101,45 @@ def serve_gripper(args: argparse.Namespace) -> int:
 
 
 def serve_mavlink(args: argparse.Namespace) -> int:
-    """The ground-station link on ``--device``: recognise commands run on the embedded
-    simulator's gripper at ``--member``/``--aoa`` until SIGINT or SIGTERM."""
+    """The ground-station link on ``--device`` to the embedded simulator's climbing robot,
+    held where ``--mission`` starts it, until SIGINT or SIGTERM. Simulated time runs one
+    tick per step of a running action."""
     import time
 
-    from trusstouch.bt.recognise_job import RecogniseJob
+    from trusstouch.bt.jobs import ClimberJobs
+    from trusstouch.bt.runner import TICK_S
     from trusstouch.drivers.mavlink_link import GroundLink
+    from trusstouch.sim.climber import SimClimber
     from trusstouch.sim.grasp import GraspWorld
     from trusstouch.sim.gripper_description import load_gripper
-    from trusstouch.sim.sim_gripper import SimClock, SimGripper
+    from trusstouch.sim.sim_gripper import SimClock
+    from trusstouch.sim.truss import load_tower
     from trusstouch.skills.model import TactileModel
 
     model = TactileModel.load(args.model)
-    member = SimMember(load_catalogue().member(args.member), args.aoa)
+    mission = load_mission(args.mission)
+    if mission.start is None:
+        raise ValueError(f"{args.mission}: not a tower mission (world.tower and world.start)")
+    tower = load_tower(load_catalogue(), mission.tower_path())
     key = None if args.signing_key is None else args.signing_key.read_bytes()
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    with GraspWorld(load_gripper()) as world:
-
-        def recognise() -> RecogniseJob:
-            clock = SimClock()
-            gripper = SimGripper(world, [member], clock, seed=args.seed)
-            return RecogniseJob(gripper, model, clock, lambda: clock.advance(0.05))
-
+    clock = SimClock()
+    s = mission.start
+    with (
+        GraspWorld(load_gripper()) as world,
+        SimClimber(tower, world, clock, (s.member, s.at, s.angle_deg), args.seed) as climber,
+    ):
+        jobs = ClimberJobs(climber, model, clock, lambda: clock.advance(TICK_S), mission)
         link = GroundLink(
-            args.device, recognise, args.system_id, args.component_id, signing_key=key
+            args.device, climber, jobs, args.system_id, args.component_id, signing_key=key
         )
         try:
             print(
                 f"serving MAVLink on {args.device} as system {args.system_id} component "
-                f"{args.component_id} ({'signed' if key else 'unsigned'}); Ctrl-C to stop",
+                f"{args.component_id} ({'signed' if key else 'unsigned'}), a climbing robot "
+                f"on {tower.id} for mission {mission.name}; Ctrl-C to stop",
                 flush=True,
             )
             while not stop.is_set():
@@ -139,5 +147,5 @@ def serve_mavlink(args: argparse.Namespace) -> int:
                 time.sleep(0.005)
         finally:
             link.close()
-    print(f"stopped: {link.counts}")
+    print(f"stopped: {link.counts}, rejected by signing {link.rejected}")
     return 0
