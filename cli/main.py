@@ -177,10 +177,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--component-id", type=int, default=191, help="191: onboard computer")
     p.add_argument("--signing-key", type=Path, help="a file of 32 bytes: MAVLink 2 signing")
 
+    p = serve.add_parser(
+        "designer", help="the gripper topology designer as a zenoh service (queued requests)"
+    )
+    p.add_argument("--out-dir", type=Path, required=True, help="designs go in OUT_DIR/<id>/")
+    _add_node(p, robot="designer")
+
     p = serve.add_parser("gripper", help="bridge a real gripper's serial link to zenoh")
     p.add_argument("--serial", required=True, help="serial port, e.g. /dev/ttyACM0")
     p.add_argument("--baud", type=int, default=115200)
     _add_node(p, robot="robot")
+
+    from trusstouch.cli.design_command import add_design_parser
+
+    add_design_parser(sub)
 
     p = sub.add_parser(
         "gcs",
@@ -282,6 +292,10 @@ def _run(args: argparse.Namespace) -> int:
         return 0
     if args.area == "train":
         return _train(args)
+    if args.area == "design":
+        from trusstouch.cli.design_command import design
+
+        return design(args)
     if args.area == "gcs":
         from trusstouch.drivers.mavlink_dialect import run_mavproxy
 
@@ -294,6 +308,7 @@ def _run(args: argparse.Namespace) -> int:
             "climber": serve.serve_climber,
             "mavlink": serve.serve_mavlink,
             "gripper": serve.serve_gripper,
+            "designer": serve.serve_designer,
         }[args.command](args)
     if args.area == "mission":
         from trusstouch.cli import mission_commands

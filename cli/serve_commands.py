@@ -11,12 +11,13 @@ import zenoh
 
 from trusstouch.bt.missions import load_mission
 from trusstouch.drivers.climber_node import ClimberNode
+from trusstouch.drivers.designer_node import DesignerNode
 from trusstouch.drivers.node import GripperNode
 from trusstouch.drivers.session import TlsFiles, open_session
 from trusstouch.sim.sim_gripper import SimMember
 from trusstouch.skills.catalogue import load_catalogue
 
-Served = GripperNode | ClimberNode
+Served = GripperNode | ClimberNode | DesignerNode
 
 
 def tls_files(args: argparse.Namespace) -> TlsFiles | None:
@@ -43,8 +44,7 @@ def _serve(
         make_node(session) as node,
     ):
         print(
-            f"serving {args.robot}/{getattr(args, 'gripper_id', 'climber')} ({what}) on "
-            f"{', '.join(listen)}; Ctrl-C to stop",
+            f"serving {what} on {', '.join(listen)}; Ctrl-C to stop",
             flush=True,
         )
         stop.wait()
@@ -66,12 +66,11 @@ def serve_sim(args: argparse.Namespace) -> int:
         lambda session: SimNode(
             session, members, args.robot, args.gripper_id, args.seed, args.real_time, args.gui
         ),
-        f"simulator, {len(members)} members",
+        f"{args.robot}/{args.gripper_id} (simulator, {len(members)} members)",
     )
 
 
 def serve_climber(args: argparse.Namespace) -> int:
-    from trusstouch.drivers.climber_node import ClimberNode
     from trusstouch.sim.truss import load_tower
 
     mission = load_mission(args.mission)
@@ -84,7 +83,7 @@ def serve_climber(args: argparse.Namespace) -> int:
         lambda session: ClimberNode(
             session, tower, (s.member, s.at, s.angle_deg), args.robot, args.seed, args.real_time
         ),
-        f"climbing robot on {tower.id}, grippers end0 and end1",
+        f"{args.robot}/climber (climbing robot on {tower.id}, grippers end0 and end1)",
     )
 
 
@@ -96,7 +95,7 @@ def serve_gripper(args: argparse.Namespace) -> int:
         lambda session: SerialBridgeNode(
             session, args.serial, args.robot, args.gripper_id, args.baud
         ),
-        f"serial {args.serial}",
+        f"{args.robot}/{args.gripper_id} (serial {args.serial})",
     )
 
 
@@ -149,3 +148,11 @@ def serve_mavlink(args: argparse.Namespace) -> int:
             link.close()
     print(f"stopped: {link.counts}, rejected by signing {link.rejected}")
     return 0
+
+
+def serve_designer(args: argparse.Namespace) -> int:
+    return _serve(
+        args,
+        lambda session: DesignerNode(session, args.out_dir),
+        f"the topology designer (designs in {args.out_dir})",
+    )

@@ -50,3 +50,18 @@ def climber_request(robot: str, op: str) -> str:
 def climber_end(end: int) -> str:
     """The gripper id of a climbing robot's end 0 or 1."""
     return f"end{end}"
+
+
+def designer_request(op: str) -> str:
+    """A designer request queryable: op is design, cancel or status."""
+    return f"{ROOT}/designer/request/{op}"
+
+
+def designer_progress(job: str) -> str:
+    """A design job's progress: queued, each iteration, then its end."""
+    return f"{ROOT}/designer/progress/{job}"
+
+
+def designer_alive() -> str:
+    """The designer service's liveliness token."""
+    return f"{ROOT}/designer/alive"

@@ -46,7 +46,7 @@ def parse_request(op: str, payload: bytes | None) -> dict[str, Any]:
     """Validate one gripper request's payload (may be empty for ops without arguments)."""
     if op not in OPS:
         raise ProtocolError("unknown_op", f"unknown operation {op!r}; known: {list(OPS)}")
-    body = _json_object(payload)
+    body = json_object(payload)
     allowed = {"rotate": {"shift_deg"}}.get(op, set())
     unknown = set(body) - allowed
     if unknown:
@@ -63,7 +63,7 @@ def parse_world_request(op: str, payload: bytes | None) -> dict[str, Any]:
         raise ProtocolError(
             "unknown_op", f"unknown world operation {op!r}; known: {list(WORLD_OPS)}"
         )
-    body = _json_object(payload)
+    body = json_object(payload)
     allowed = {"load": {"member", "aoa_deg", "set"}, "set_aoa": {"aoa_deg"}}.get(op, set())
     unknown = set(body) - allowed
     if unknown:
@@ -88,7 +88,7 @@ def parse_climber_request(op: str, payload: bytes | None) -> dict[str, Any]:
         raise ProtocolError(
             "unknown_op", f"unknown climber operation {op!r}; known: {list(CLIMBER_OPS)}"
         )
-    body = _json_object(payload)
+    body = json_object(payload)
     allowed = {"move": {"member", "t"}, "map": {"member"}}.get(op, set())
     if set(body) != allowed:
         raise ProtocolError("bad_payload", f"{op} takes {sorted(allowed)}, got {sorted(body)}")
@@ -101,7 +101,7 @@ def parse_climber_request(op: str, payload: bytes | None) -> dict[str, Any]:
     return body
 
 
-def _json_object(payload: bytes | None) -> dict[str, Any]:
+def json_object(payload: bytes | None) -> dict[str, Any]:
     raw = payload or b""
     if len(raw) > MAX_PAYLOAD_BYTES:
         raise ProtocolError("too_large", f"payload of {len(raw)} bytes exceeds {MAX_PAYLOAD_BYTES}")

@@ -1,0 +1,41 @@
+"""Optimality-criteria update for compliant mechanisms (gradient of either sign)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+DAMPING = 0.3
+_FLOOR = 1e-10
+
+
+def oc_update(
+    x: NDArray[np.float64],
+    gain: NDArray[np.float64],
+    cost: NDArray[np.float64],
+    budget: float,
+    move: float,
+) -> NDArray[np.float64]:
+    """Next design in [0, 1] for maximising an objective with gradient ``gain`` under the
+    linear constraint ``cost @ x <= budget`` (``cost`` > 0).
+
+    x_new = x * max(ε, gain / (λ cost))^η, clipped to the move limit, with the multiplier λ
+    found by bisection so that the constraint holds with equality when it can; the floor ε
+    lets a variable with a negative gain shrink at the move limit.
+    """
+    lower, upper = np.maximum(x - move, 0.0), np.minimum(x + move, 1.0)
+    ratio = gain / cost
+
+    def update(lam: float) -> NDArray[np.float64]:
+        return np.clip(x * np.maximum(_FLOOR, ratio / lam) ** DAMPING, lower, upper)
+
+    lo, hi = 0.0, max(float(ratio.max()), _FLOOR) / _FLOOR
+    for _ in range(200):
+        if hi - lo <= 1e-12 * (hi + lo):
+            break
+        mid = 0.5 * (lo + hi)
+        if cost @ update(mid) > budget:
+            lo = mid
+        else:
+            hi = mid
+    return update(hi)
