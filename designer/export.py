@@ -27,7 +27,7 @@ class Fabrication:
     """How the design is made: the edge of one element, the extrusion of a 2D design, and
     the printed material (Shore 85A TPU by default)."""
 
-    element_size_mm: float = 100.0 / 120.0
+    element_size_mm: float = 1.0
     thickness_mm: float = 30.0
     youngs_modulus_pa: float = 26e6
     density_kg_m3: float = 1210.0
@@ -70,8 +70,9 @@ def surface(
     if padded.max() <= level:
         raise ValueError(f"the design has no material above density {level}")
     verts, faces, _, _ = marching_cubes(padded, level=level, spacing=spacing)
-    # Element centres sit at (i + 0.5) h; the padding shifted them by one element.
-    return verts - np.asarray(spacing) * 0.5, faces.astype(np.int64)
+    # Element centres sit at (i + 0.5) h; the padding shifted them by one element. The
+    # density rises inwards, so marching cubes winds the triangles inwards: turn them out.
+    return verts - np.asarray(spacing) * 0.5, faces[:, ::-1].astype(np.int64)
 
 
 def write_stl(path: Path, design: Design, fab: Fabrication) -> Path:

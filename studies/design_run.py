@@ -40,13 +40,14 @@ CASES: dict[str, Callable[..., DesignProblem]] = {
 }
 _ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 _KEYS = {"id", "case", "case_options", "problem", "fabrication", "compare_without_stiff"}
+FINGER_MM = 100.0
 OnIteration = Callable[[str, IterationRecord], None]
 
 
 @dataclass(frozen=True)
 class DesignRequest:
-    """A design to make: its problem (a standard case or a full problem), how it is made,
-    and whether to design it again without its stiffer regions for comparison."""
+    """A design to make: its problem (a standard case or a full problem), how it is made
+    (by default at the element size that makes the jaw 100 mm long), and whether to design it again without its stiffer regions for comparison."""
 
     id: str
     problem: DesignProblem
@@ -79,6 +80,8 @@ class DesignRequest:
             raise ProblemError(f"fabrication: unknown {sorted(set(fab) - fields)}")
         if any(isinstance(v, bool) or not isinstance(v, int | float) for v in fab.values()):
             raise ProblemError("fabrication: every value must be a number")
+        # By default the jaw is gripper #6's finger length (5 links of 20 mm) long.
+        fab = {"element_size_mm": FINGER_MM / problem.shape[0], **fab}
         try:
             fabrication = Fabrication(**fab)
         except ValueError as e:

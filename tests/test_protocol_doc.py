@@ -6,6 +6,7 @@ import re
 from pathlib import Path
 
 from trusstouch.drivers import keys
+from trusstouch.drivers.designer_node import DESIGNER_OPS
 from trusstouch.drivers.protocol import (
     CLIMBER_OPS,
     MAX_PAYLOAD_BYTES,
@@ -31,6 +32,8 @@ def test_every_key_of_the_code_is_documented() -> None:
     }
     code |= {keys.sim_world(op) for op in WORLD_OPS}
     code |= {keys.climber_request("<robot>", op) for op in CLIMBER_OPS}
+    code |= {keys.designer_request(op) for op in DESIGNER_OPS}
+    code |= {keys.designer_progress("<job>"), keys.designer_alive()}
     assert code == documented
 
 
