@@ -47,7 +47,8 @@ OnIteration = Callable[[str, IterationRecord], None]
 @dataclass(frozen=True)
 class DesignRequest:
     """A design to make: its problem (a standard case or a full problem), how it is made
-    (by default at the element size that makes the jaw 100 mm long), and whether to design it again without its stiffer regions for comparison."""
+    (by default at the element size that makes the jaw 100 mm long), and whether to design
+    it again without its stiffer regions for comparison."""
 
     id: str
     problem: DesignProblem
