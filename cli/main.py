@@ -176,6 +176,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--system-id", type=int, default=1)
     p.add_argument("--component-id", type=int, default=191, help="191: onboard computer")
     p.add_argument("--signing-key", type=Path, help="a file of 32 bytes: MAVLink 2 signing")
+    p.add_argument(
+        "--connect", action="append", help="the robot's zenoh router (default: simulate it)"
+    )
+    p.add_argument("--robot", default="sim-robot", help="the robot's name on zenoh")
+    _add_tls(p)
 
     p = serve.add_parser(
         "designer", help="the gripper topology designer as a zenoh service (queued requests)"

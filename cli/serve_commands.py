@@ -100,52 +100,63 @@ def serve_gripper(args: argparse.Namespace) -> int:
 
 
 def serve_mavlink(args: argparse.Namespace) -> int:
-    """The ground-station link on ``--device`` to the embedded simulator's climbing robot,
-    held where ``--mission`` starts it, until SIGINT or SIGTERM. Simulated time runs one
-    tick per step of a running action."""
+    """The ground-station link on ``--device`` to a climbing robot until SIGINT or SIGTERM:
+    the robot's zenoh node (``--connect``), or else the embedded simulator's robot, held
+    where ``--mission`` starts it, in simulated time (one tick per step of an action)."""
+    import contextlib
     import time
 
     from trusstouch.bt.jobs import ClimberJobs
     from trusstouch.bt.runner import TICK_S
+    from trusstouch.drivers.climber_client import ZenohClimber
     from trusstouch.drivers.mavlink_link import GroundLink
     from trusstouch.sim.climber import SimClimber
     from trusstouch.sim.grasp import GraspWorld
     from trusstouch.sim.gripper_description import load_gripper
     from trusstouch.sim.sim_gripper import SimClock
     from trusstouch.sim.truss import load_tower
+    from trusstouch.skills.climber_interface import Climber
     from trusstouch.skills.model import TactileModel
 
     model = TactileModel.load(args.model)
     mission = load_mission(args.mission)
     if mission.start is None:
         raise ValueError(f"{args.mission}: not a tower mission (world.tower and world.start)")
-    tower = load_tower(load_catalogue(), mission.tower_path())
     key = None if args.signing_key is None else args.signing_key.read_bytes()
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    clock = SimClock()
-    s = mission.start
-    with (
-        GraspWorld(load_gripper()) as world,
-        SimClimber(tower, world, clock, (s.member, s.at, s.angle_deg), args.seed) as climber,
-    ):
-        jobs = ClimberJobs(climber, model, clock, lambda: clock.advance(TICK_S), mission)
+    with contextlib.ExitStack() as stack:
+        climber: Climber
+        if args.connect:
+            climber = stack.enter_context(
+                ZenohClimber(args.robot, connect=args.connect, tls=tls_files(args))
+            )
+            jobs = ClimberJobs(climber, model, time.monotonic, mission=mission)
+            robot = f"robot {args.robot} over zenoh"
+        else:
+            clock = SimClock()
+            tower = load_tower(load_catalogue(), mission.tower_path())
+            world = stack.enter_context(GraspWorld(load_gripper()))
+            s = mission.start
+            climber = stack.enter_context(
+                SimClimber(tower, world, clock, (s.member, s.at, s.angle_deg), args.seed)
+            )
+            jobs = ClimberJobs(climber, model, clock, lambda: clock.advance(TICK_S), mission)
+            robot = f"simulated robot on {tower.id}"
         link = GroundLink(
             args.device, climber, jobs, args.system_id, args.component_id, signing_key=key
         )
-        try:
-            print(
-                f"serving MAVLink on {args.device} as system {args.system_id} component "
-                f"{args.component_id} ({'signed' if key else 'unsigned'}), a climbing robot "
-                f"on {tower.id} for mission {mission.name}; Ctrl-C to stop",
-                flush=True,
-            )
-            while not stop.is_set():
-                link.step()
-                time.sleep(0.005)
-        finally:
-            link.close()
+        stack.callback(link.close)
+        print(
+            f"serving MAVLink on {args.device} as system {args.system_id} component "
+            f"{args.component_id} ({'signed' if key else 'unsigned'}) for the {robot}, "
+            f"mission {mission.name}; Ctrl-C to stop",
+            flush=True,
+        )
+        while not stop.is_set():
+            link.step()
+            time.sleep(0.005)
     print(f"stopped: {link.counts}, rejected by signing {link.rejected}")
     return 0
 

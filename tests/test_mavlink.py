@@ -15,6 +15,8 @@ from typing import Any
 
 import pytest
 from pymavlink import mavutil
+from test_climber_zenoh import ClimberProcess
+from test_zenoh_drivers import _free_port
 
 from trusstouch.bt.jobs import ClimberJobs
 from trusstouch.bt.missions import Mission, load_mission
@@ -309,16 +311,21 @@ def test_signing_rejects_and_counts_unsigned_and_wrongly_signed(
         robot.climber.close()
 
 
+@pytest.mark.parametrize("robot", ["simulated", "zenoh"])
 def test_serve_mavlink_runs_a_mission_for_a_ground_station(
-    small_model: TactileModel, tmp_path: Path
+    small_model: TactileModel, tmp_path: Path, robot: str
 ) -> None:
+    """`serve mavlink` in a subprocess, over its own simulated robot or over the robot's
+    zenoh node (`serve climber` in another subprocess)."""
     model_path = small_model.save(tmp_path / "small.model")
     port = _port()
+    node = ClimberProcess(_free_port()).start() if robot == "zenoh" else None
     proc = subprocess.Popen(
         [
             *(sys.executable, "-m", "trusstouch.cli.main", "serve", "mavlink"),
             *("--device", f"udpin:127.0.0.1:{port}", "--model", str(model_path)),
             *("--mission", str(MISSION), "--system-id", "7"),
+            *(("--connect", node.endpoint) if node is not None else ()),
         ],
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
@@ -326,26 +333,33 @@ def test_serve_mavlink_runs_a_mission_for_a_ground_station(
     gcs = _gcs(port)
     try:
         assert proc.stdout is not None
-        assert b"serving MAVLink" in proc.stdout.readline()
+        said = {"simulated": b"simulated robot", "zenoh": b"robot sim-robot over zenoh"}
+        assert said[robot] in proc.stdout.readline()
         gcs.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         beat = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=10)
         assert beat is not None
         assert beat.get_srcSystem() == 7
+        _command(gcs, GRIP, 1, RELEASE, target=7)
         _command(gcs, CMD_MISSION_START, confirmation=1, target=7)
-        results: list[int] = []
+        results: dict[int, list[int]] = {GRIP: [], CMD_MISSION_START: []}
         members: list[str] = []
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and not {ACCEPTED, FAILED} & set(results):
+        deadline = time.monotonic() + 180
+        while time.monotonic() < deadline and not {ACCEPTED, FAILED} & set(
+            results[CMD_MISSION_START]
+        ):
             m = gcs.recv_match(type=["COMMAND_ACK", "TRUSSTOUCH_RECOGNITION"], timeout=1)
             if m is not None and m.get_type() == "TRUSSTOUCH_RECOGNITION":
                 members.append(m.truss_member)
-            elif m is not None and m.command == CMD_MISSION_START:
-                results.append(m.result)
-        assert results[0] == IN_PROGRESS
-        assert results[-1] == ACCEPTED
+            elif m is not None and m.command in results:
+                results[m.command].append(m.result)
+        assert results[GRIP] == [DENIED]  # the robot's own state, asked afresh
+        assert results[CMD_MISSION_START][0] == IN_PROGRESS
+        assert results[CMD_MISSION_START][-1] == ACCEPTED
         assert members == ["h1.0", "d0.0a", "d1.0b", "h2.0"]
     finally:
         gcs.close()
         proc.send_signal(signal.SIGTERM)
         out, _ = proc.communicate(timeout=20)
+        if node is not None:
+            node.stop()
     assert b"stopped" in out
