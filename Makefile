@@ -47,6 +47,7 @@ bench: env
 	$(BIN)/python bench/bench_recognition.py
 	$(BIN)/python bench/bench_zenoh.py
 	$(BIN)/python bench/bench_climb.py
+	$(BIN)/python bench/bench_designer.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info $(DEMO_DIR)
