@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import queue
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,11 +18,13 @@ import zenoh
 from trusstouch.designer.problem import ProblemError
 from trusstouch.designer.state import IterationRecord
 from trusstouch.drivers import keys
+from trusstouch.drivers.node import answer
 from trusstouch.drivers.protocol import ProtocolError, json_object
 from trusstouch.drivers.session import Closeable
 from trusstouch.studies.design_run import DesignRequest, run_design
 
 DESIGNER_OPS = ("design", "cancel", "status")
+Handler = Callable[[dict[str, Any], zenoh.Query], dict[str, Any] | None]
 
 
 @dataclass
@@ -52,22 +55,12 @@ class DesignerNode(Closeable):
         self._worker.start()
 
     # -- requests ----------------------------------------------------------------------
-    def _handler(self, handle: Any) -> Any:
+    def _handler(self, handle: Handler) -> Callable[[zenoh.Query], None]:
         def on_query(query: zenoh.Query) -> None:
-            try:
-                body = json_object(query.payload.to_bytes() if query.payload else None)
-                reply = handle(body, query)
-            except ProtocolError as e:
-                self.refused += 1
-                query.reply_err(e.payload())
-                return
-            except Exception as e:  # the node keeps serving whatever happens
-                self.refused += 1
-                query.reply_err(ProtocolError("internal", f"{type(e).__name__}: {e}").payload())
-                return
-            if reply is not None:
+            if answer(query, lambda payload: handle(json_object(payload), query)):
                 self.served += 1
-                query.reply(query.key_expr, json.dumps(reply))
+            else:
+                self.refused += 1
 
         return on_query
 
@@ -160,7 +153,6 @@ class DesignerNode(Closeable):
         else:
             self._publish(job_id, {"state": "done"})
             job.query.reply(job.query.key_expr, json.dumps({"ok": True, "record": record}))
-            self.served += 1
         finally:
             job.query.drop()
 

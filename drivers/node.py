@@ -19,6 +19,24 @@ Parser = Callable[[str, bytes | None], dict[str, Any]]
 Executor = Callable[[str, dict[str, Any]], dict[str, Any]]
 
 
+def answer(query: zenoh.Query, carry_out: Callable[[bytes | None], dict[str, Any] | None]) -> bool:
+    """Reply to ``query`` with what ``carry_out(payload)`` gives (None: it will be answered
+    later), or with an error reply: the ProtocolError it raised, or ``internal`` for
+    anything else, so that the node keeps serving. Whether the request was accepted."""
+    payload = query.payload.to_bytes() if query.payload is not None else None
+    try:
+        reply = carry_out(payload)
+    except ProtocolError as e:
+        query.reply_err(e.payload())
+        return False
+    except Exception as e:  # the node keeps serving whatever happens
+        query.reply_err(ProtocolError("internal", f"{type(e).__name__}: {e}").payload())
+        return False
+    if reply is not None:
+        query.reply(query.key_expr, json.dumps(reply))
+    return True
+
+
 class GripperNode(Closeable):
     """Serve the gripper protocol for ``robot``/``gripper_id`` on ``session``; subclasses
     say how a request is carried out. ``extra`` adds queryables (key -> parser, executor);
@@ -61,23 +79,17 @@ class GripperNode(Closeable):
         self.tactile.put(json.dumps(frame))
 
     def _handler(self, op: str, parse: Parser, execute: Executor) -> Callable[[zenoh.Query], None]:
+        def carry_out(payload: bytes | None) -> dict[str, Any]:
+            body = parse(op, payload)
+            with self.lock:
+                return execute(op, body)
+
         def handle(query: zenoh.Query) -> None:
-            payload = query.payload.to_bytes() if query.payload is not None else None
-            try:
-                body = parse(op, payload)
-                with self.lock:
-                    reply = execute(op, body)
-                    self.served += 1
-            except ProtocolError as e:
+            if answer(query, carry_out):
+                self.served += 1
+                self.state_stream.put(json.dumps(self.state()))
+            else:
                 self.refused += 1
-                query.reply_err(e.payload())
-                return
-            except Exception as e:  # the node keeps serving whatever happens
-                self.refused += 1
-                query.reply_err(ProtocolError("internal", f"{type(e).__name__}: {e}").payload())
-                return
-            query.reply(query.key_expr, json.dumps(reply))
-            self.state_stream.put(json.dumps(self.state()))
 
         return handle
 
