@@ -13,8 +13,6 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from trusstouch.designer.mesh import Grid
-
 
 @dataclass(frozen=True)
 class LowerPattern:
@@ -29,21 +27,44 @@ class LowerPattern:
     indices: NDArray[np.int32]
     dof_grid: NDArray[np.int64] | None = None
 
+    def mirrored(self) -> tuple[NDArray[np.int32], NDArray[np.int32], NDArray[np.int64]]:
+        """CSC (= CSR, by symmetry) pattern of the full matrix, as (indptr, indices, source):
+        full data = lower data[source]."""
+        cols = np.repeat(np.arange(self.n), np.diff(self.indptr))
+        rows = self.indices.astype(np.int64)
+        off = np.flatnonzero(rows != cols)
+        full_rows = np.concatenate((rows, cols[off]))
+        full_cols = np.concatenate((cols, rows[off]))
+        order = np.lexsort((full_rows, full_cols))
+        counts = np.bincount(full_cols, minlength=self.n)
+        return (
+            np.concatenate(([0], np.cumsum(counts))).astype(np.int32),
+            full_rows[order].astype(np.int32),
+            np.concatenate((np.arange(len(rows)), off))[order],
+        )
+
 
 class Assembler:
     """Maps element moduli (and point springs) to the CSC data of the reduced matrix."""
 
-    def __init__(self, grid: Grid, ke: NDArray[np.float64], fixed: NDArray[np.bool_]) -> None:
-        """``ke`` is the unit element matrix, ``fixed`` flags the held dofs of ``grid``."""
-        self.free = np.flatnonzero(~fixed)
-        self.n_dofs = grid.n_dofs
+    def __init__(
+        self,
+        edof: NDArray[np.int64],
+        ke: NDArray[np.float64],
+        held: NDArray[np.bool_],
+        node_shape: tuple[int, ...],
+    ) -> None:
+        """``edof`` (n_elements, nd) lists each element's dofs on a grid of ``node_shape``
+        nodes, ``ke`` is the element matrix for unit modulus, ``held`` flags held dofs."""
+        self.free = np.flatnonzero(~held)
+        self.n_dofs = len(held)
         n = len(self.free)
-        self._index = np.full(grid.n_dofs, -1)
+        self._index = np.full(self.n_dofs, -1)
         self._index[self.free] = np.arange(n)
-        a, b = np.tril_indices(ke.shape[0])
-        r, c = self._index[grid.edof[:, a]], self._index[grid.edof[:, b]]
+        a, b = np.tril_indices(edof.shape[1])
+        r, c = self._index[edof[:, a]], self._index[edof[:, b]]
         keep = (r >= 0) & (c >= 0)
-        element = np.broadcast_to(np.arange(grid.n_elements)[:, None], r.shape)[keep]
+        element = np.broadcast_to(np.arange(len(edof))[:, None], r.shape)[keep]
         value = np.broadcast_to(ke[a, b], r.shape)[keep]
         row, col = np.maximum(r, c)[keep], np.minimum(r, c)[keep]
         self._keys, slot = np.unique(col.astype(np.int64) * n + row, return_inverse=True)
@@ -52,11 +73,9 @@ class Assembler:
             n,
             np.concatenate(([0], np.cumsum(counts))).astype(np.int32),
             (self._keys % n).astype(np.int32),
-            self._index.reshape(*grid.node_shape, grid.dim),
+            self._index.reshape(*node_shape, -1),
         )
-        self._sum = sp.csr_matrix(
-            (value, (slot, element)), shape=(len(self._keys), grid.n_elements)
-        )
+        self._sum = sp.csr_matrix((value, (slot, element)), shape=(len(self._keys), len(edof)))
 
     def assemble(self, moduli: NDArray[np.float64]) -> NDArray[np.float64]:
         """CSC data of the lower triangle for element moduli (Young's modulus per element)."""

@@ -27,11 +27,12 @@ def force_inverter(
     max_iter: int = 200,
     tol: float = 0.01,
 ) -> DesignProblem:
-    """Sigmund's force inverter, as in his mechanism version of the 99-line code.
+    """Sigmund's force inverter, laid out as in the mechanism version of his 99-line code.
 
     Half model, symmetric about the top edge: a unit force pushes the top-left corner in +x
     against the input spring; the output is the top-right corner's displacement in -x
-    against the output spring; the two lowest nodes of the left edge are clamped.
+    against the output spring; the two lowest nodes of the left edge are clamped. With a
+    much softer output spring (0.001) the output hangs on a one-node hinge.
     """
     return DesignProblem(
         shape=(nelx, nely),

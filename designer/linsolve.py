@@ -16,12 +16,15 @@ multifrontal backend here.
 
 from __future__ import annotations
 
-from typing import Protocol
+import functools
+from collections.abc import Callable
+from typing import Any, ParamSpec, Protocol, TypeVar
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
+from threadpoolctl import ThreadpoolController
 
 from trusstouch.designer.assembly import LowerPattern
 from trusstouch.designer.multifrontal import Multifrontal
@@ -32,7 +35,28 @@ except ImportError:  # pragma: no cover - depends on the environment
     cholespy = None
 
 BACKENDS = ("multifrontal", "cholmod", "scipy", "spsolve")
-LEAF_NODES = 32  # nested dissection stops at blocks of this many nodes
+P = ParamSpec("P")
+R = TypeVar("R")
+
+
+@functools.cache
+def _threadpools() -> ThreadpoolController:
+    return ThreadpoolController()
+
+
+def one_blas_thread(f: Callable[P, R]) -> Callable[P, R]:
+    """Run ``f`` with numpy's and scipy's BLAS held to one thread: the fronts are small dense
+    blocks, and on two cores a second BLAS thread made a 2D design 2.6 times slower."""
+
+    @functools.wraps(f)
+    def run(*args: P.args, **kwargs: P.kwargs) -> R:
+        with _threadpools().limit(limits=1, user_api="blas"):
+            return f(*args, **kwargs)
+
+    return run
+
+
+LEAF_NODES = 16  # nested dissection stops at blocks of this many nodes
 
 
 class Factor(Protocol):
@@ -80,13 +104,13 @@ def make_solver(pattern: LowerPattern, backend: str = "auto") -> Solver:
 
 
 class _CholmodFactor:
-    def __init__(self, solver: object) -> None:
+    def __init__(self, solver: Any) -> None:
         self._solver = solver
 
     def solve(self, rhs: NDArray[np.float64]) -> NDArray[np.float64]:
         rhs = np.ascontiguousarray(rhs, dtype=np.float64)
         x = np.empty_like(rhs)
-        self._solver.solve(rhs, x)  # type: ignore[attr-defined]
+        self._solver.solve(rhs, x)
         return x
 
 
@@ -131,18 +155,8 @@ class _SciPy:
 
     def __init__(self, pattern: LowerPattern, *, factorise: bool) -> None:
         self.backend = "scipy" if factorise else "spsolve"
-        n = pattern.n
-        cols = np.repeat(np.arange(n), np.diff(pattern.indptr))
-        rows = pattern.indices.astype(np.int64)
-        off = np.flatnonzero(rows != cols)
-        full_rows = np.concatenate((rows, cols[off]))
-        full_cols = np.concatenate((cols, rows[off]))
-        source = np.concatenate((np.arange(len(rows)), off))
-        order = np.lexsort((full_rows, full_cols))
-        self._source = source[order]
-        self._indices = full_rows[order].astype(np.int32)
-        self._indptr = np.concatenate(([0], np.cumsum(np.bincount(full_cols, minlength=n))))
-        self._n = n
+        self._indptr, self._indices, self._source = pattern.mirrored()
+        self._n = pattern.n
         self._factor = _SuperLUFactor if factorise else _SpsolveFactor
 
     def factorise(self, data: NDArray[np.float64]) -> Factor:

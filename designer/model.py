@@ -41,7 +41,7 @@ class MechanismModel:
         self.problem = p
         self.grid = grid = Grid(p.shape)
         self.ke = element_stiffness(grid.dim, p.nu)
-        self.assembler = Assembler(grid, self.ke, self._held(p, grid))
+        self.assembler = Assembler(grid.edof, self.ke, self._held(p, grid), grid.node_shape)
         self.solver = make_solver(self.assembler.pattern, backend)
         solid = element_mask(p.passive_solid, p.shape).ravel()
         void = element_mask(p.passive_void, p.shape).ravel()

@@ -3,10 +3,11 @@
 The node grid is bisected recursively across its longest axis; each separator plane (and
 each final block) is a front: its own dofs and the later dofs they couple to, which on a
 grid of elements are the nodes just outside the front's sub-box. Fronts of one depth are
-padded to a common size and factorised together with numpy's batched dense kernels, so the
-work runs in the optimised BLAS/LAPACK that numpy ships and the Python overhead grows with
-the depth of the tree, not with the number of fronts. Each front keeps the inverse of its
-diagonal factor, so both solve sweeps are batched matrix products too.
+padded to a common size and handled together: assembly and the children's updates are
+scatters by index arrays computed once, the dense work runs in the optimised BLAS/LAPACK
+that numpy and scipy ship (batched Cholesky and products; a triangular inverse and a
+symmetric rank-k update per front). Each front keeps the inverse of its diagonal factor,
+so both solve sweeps are batched matrix products.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg.blas import dsyrk
 from scipy.linalg.lapack import dtrtri
 
 from trusstouch.designer.assembly import LowerPattern
@@ -25,6 +27,8 @@ Index = NDArray[np.int64]
 
 @dataclass(frozen=True)
 class _Box:
+    """A box of grid nodes."""
+
     lo: tuple[int, ...]
     hi: tuple[int, ...]  # exclusive
 
@@ -34,6 +38,8 @@ class _Box:
 
 @dataclass
 class _Front:
+    """Dofs eliminated at a front, the later ones they couple to, and the tree links."""
+
     own: Index
     boundary: Index
     depth: int
@@ -88,14 +94,19 @@ def _dissect(dof_grid: Index, leaf_nodes: int) -> list[_Front]:
 
 @dataclass(frozen=True)
 class _Level:
-    """The fronts of one depth, padded to ``k`` own and ``b`` boundary dofs (pad index n)."""
+    """The fronts of one depth, padded to ``k`` own and ``b`` boundary dofs (pad index n).
+
+    A front is kept as its own columns, (k + b, k), and its update matrix, (b, b), stored
+    negated (``L21 L21ᵀ`` minus what its children pass on), of which the parents gather
+    the lower triangle. The index pairs are (source, destination) flat positions.
+    """
 
     own: Index  # (count, k)
     boundary: Index  # (count, b)
-    assemble_src: Index  # indices in the CSC data of the matrix entries ...
-    assemble_dst: Index  # ... and their flat front positions
-    pad_dst: Index  # flat positions of the padded own dofs' unit diagonal
-    extend: tuple[tuple[Index, Index], ...]  # (src in the children's fronts, dst) per sibling
+    assemble: tuple[Index, Index]  # CSC data -> own columns
+    pad: Index  # own columns: the padded own dofs' unit diagonal
+    from_children: tuple[tuple[Index, Index], ...]  # children's updates -> own columns
+    passed_on: tuple[tuple[Index, Index], ...]  # children's updates -> this update, per child
 
 
 def _by_target(src: Index, dst: Index) -> tuple[Index, Index]:
@@ -148,10 +159,11 @@ class Multifrontal:
             f = k[d] + b[d]
             own = np.full((len(members), k[d]), n, dtype=np.int64)
             boundary = np.full((len(members), b[d]), n, dtype=np.int64)
-            dst: list[Index] = []
-            src: list[Index] = []
+            assemble: tuple[list[Index], list[Index]] = ([], [])
             pad: list[Index] = []
-            extend: list[tuple[list[Index], list[Index]]] = [([], []), ([], [])]
+            # per sibling (first, second child): into the own columns and into the update
+            into_own: list[tuple[list[Index], list[Index]]] = [([], []), ([], [])]
+            into_update: list[tuple[list[Index], list[Index]]] = [([], []), ([], [])]
             for j, i in enumerate(members):
                 fr = fronts[i]
                 own[j, : len(fr.own)] = fr.own
@@ -159,49 +171,69 @@ class Multifrontal:
                 local[fr.own] = np.arange(len(fr.own))
                 local[fr.boundary] = k[d] + np.arange(len(fr.boundary))
                 entries = order[bounds[i] : bounds[i + 1]]
-                dst.append(j * f * f + local[later[entries]] * f + local[first[entries]])
-                src.append(entries)
+                assemble[0].append(entries)
+                assemble[1].append(
+                    j * f * k[d] + local[later[entries]] * k[d] + local[first[entries]]
+                )
                 padded = np.arange(len(fr.own), k[d])
-                pad.append(j * f * f + padded * (f + 1))
+                pad.append(j * f * k[d] + padded * (k[d] + 1))
                 for which, c in enumerate(children[i]):
-                    child = fronts[c]
-                    kc, fc = k[d + 1], k[d + 1] + b[d + 1]
-                    t1, t2 = np.tril_indices(len(child.boundary))
-                    target = local[child.boundary]
-                    extend[which][0].append(slot[c] * fc * fc + (kc + t1) * fc + kc + t2)
-                    extend[which][1].append(j * f * f + target[t1] * f + target[t2])
+                    bc = b[d + 1]
+                    t1, t2 = np.tril_indices(len(fronts[c].boundary))
+                    source = slot[c] * bc * bc + t1 * bc + t2
+                    m1, m2 = local[fronts[c].boundary][t1], local[fronts[c].boundary][t2]
+                    to_own = m2 < k[d]
+                    into_own[which][0].append(source[to_own])
+                    into_own[which][1].append(j * f * k[d] + m1[to_own] * k[d] + m2[to_own])
+                    up = ~to_own
+                    into_update[which][0].append(source[up])
+                    into_update[which][1].append(
+                        j * b[d] * b[d] + (m1[up] - k[d]) * b[d] + m2[up] - k[d]
+                    )
                 local[fr.own] = -1
                 local[fr.boundary] = -1
             levels.append(
                 _Level(
                     own,
                     boundary,
-                    *_by_target(np.concatenate(src), np.concatenate(dst)),
+                    _by_target(np.concatenate(assemble[0]), np.concatenate(assemble[1])),
                     np.concatenate(pad),
-                    tuple(_by_target(np.concatenate(s), np.concatenate(t)) for s, t in extend if s),
+                    tuple(
+                        _by_target(np.concatenate(a), np.concatenate(t)) for a, t in into_own if a
+                    ),
+                    tuple(
+                        _by_target(np.concatenate(a), np.concatenate(t))
+                        for a, t in into_update
+                        if a
+                    ),
                 )
             )
         self._levels = levels[::-1]  # deepest first
 
     def factorise(self, data: NDArray[np.float64]) -> MultifrontalFactor:
-        """Factor of the matrix with lower-triangle CSC data ``data``; the children's update
-        matrices stay in their fronts' lower-right blocks, where the parents gather them."""
+        """Factor of the matrix with lower-triangle CSC data ``data``."""
         factors: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []
         children = np.zeros(0)
         for level in self._levels:
             count, k = level.own.shape
-            f = k + level.boundary.shape[1]
-            flat = np.zeros(count * f * f)
-            flat[level.assemble_dst] = data[level.assemble_src]
-            flat[level.pad_dst] = 1.0
-            for src, dst in level.extend:
-                flat[dst] += children[src]
-            fronts = flat.reshape(count, f, f)
-            inverse = np.linalg.cholesky(fronts[:, :k, :k])
+            b = level.boundary.shape[1]
+            columns = np.zeros(count * (k + b) * k)
+            src, dst = level.assemble
+            columns[dst] = data[src]
+            columns[level.pad] = 1.0
+            for src, dst in level.from_children:
+                columns[dst] -= children[src]
+            front = columns.reshape(count, k + b, k)
+            inverse = np.linalg.cholesky(front[:, :k])
             for j in range(count):
                 inverse[j] = dtrtri(inverse[j], lower=1)[0]
-            l21 = fronts[:, k:, :k] @ inverse.transpose(0, 2, 1)
-            fronts[:, k:, k:] -= l21 @ l21.transpose(0, 2, 1)
+            l21 = front[:, k:] @ inverse.transpose(0, 2, 1)
+            update = np.empty((count, b, b))
+            for j in range(count if b else 0):  # lower triangle of L21 L21ᵀ, in place
+                dsyrk(1.0, l21[j].T, beta=0.0, c=update[j].T, trans=1, lower=0, overwrite_c=1)
+            flat = update.reshape(-1)
+            for src, dst in level.passed_on:
+                flat[dst] += children[src]
             factors.append((inverse, l21))
             children = flat
         return MultifrontalFactor(self._n, self._levels, factors)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -19,9 +21,9 @@ def oc_update(
     """Next design in [0, 1] for maximising an objective with gradient ``gain`` under the
     linear constraint ``cost @ x <= budget`` (``cost`` > 0).
 
-    x_new = x * max(ε, gain / (λ cost))^η, clipped to the move limit, with the multiplier λ
-    found by bisection so that the constraint holds with equality when it can; the floor ε
-    lets a variable with a negative gain shrink at the move limit.
+    x_new = x * max(ε, gain / (λ cost))^η, clipped to the move limit and to [0, 1], with the
+    multiplier λ found by bisection so that the constraint holds with equality when it can;
+    the floor ε lets a variable with a negative gain shrink at the move limit.
     """
     lower, upper = np.maximum(x - move, 0.0), np.minimum(x + move, 1.0)
     ratio = gain / cost
@@ -29,11 +31,12 @@ def oc_update(
     def update(lam: float) -> NDArray[np.float64]:
         return np.clip(x * np.maximum(_FLOOR, ratio / lam) ** DAMPING, lower, upper)
 
-    lo, hi = 0.0, max(float(ratio.max()), _FLOOR) / _FLOOR
-    for _ in range(200):
-        if hi - lo <= 1e-12 * (hi + lo):
-            break
-        mid = 0.5 * (lo + hi)
+    # λ = scale ε raises the largest-gain variables by the move limit, λ = scale / ε lowers
+    # all by it: bisect geometrically in between, to 1e-10 relative.
+    scale = max(float(ratio.max()), np.finfo(float).tiny / _FLOOR)
+    lo, hi = scale * _FLOOR, scale / _FLOOR
+    while hi > lo * (1.0 + 1e-10):
+        mid = math.sqrt(lo * hi)
         if cost @ update(mid) > budget:
             lo = mid
         else:

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from trusstouch.designer.linsolve import one_blas_thread
 from trusstouch.designer.mma import MMAState, mma_step
 from trusstouch.designer.model import MechanismModel
 from trusstouch.designer.oc import oc_update
@@ -51,6 +52,7 @@ def _grayness(xphys: NDArray[np.float64]) -> float:
     return float(4.0 * np.mean(xphys * (1.0 - xphys)))
 
 
+@one_blas_thread
 def optimise(
     problem: DesignProblem,
     *,

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from trusstouch.designer.linsolve import one_blas_thread
 from trusstouch.designer.model import MechanismModel
 from trusstouch.designer.optimise import Design
 
@@ -33,6 +34,7 @@ class Performance:
     output_stiffness: float
 
 
+@one_blas_thread
 def performance(
     design: Design,
     *,

@@ -1,0 +1,111 @@
+"""Design requests: validation with errors naming the field, dict round trip, the cases."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import pytest
+
+from trusstouch.designer.cases import force_inverter, gripper_finger
+from trusstouch.designer.problem import Box, DesignProblem, ProblemError
+
+
+def _inverter_dict() -> dict[str, Any]:
+    return force_inverter(12, 6).to_dict()
+
+
+@pytest.mark.parametrize(
+    "problem",
+    [force_inverter(), gripper_finger(), gripper_finger(dim=3), gripper_finger(60, 30, alpha=1.0)],
+)
+def test_round_trip_through_json(problem: DesignProblem) -> None:
+    assert DesignProblem.from_dict(json.loads(json.dumps(problem.to_dict()))) == problem
+
+
+def test_benchmark_sizes() -> None:
+    assert gripper_finger().shape == (120, 60)
+    assert gripper_finger(dim=3).shape == (40, 20, 10)
+
+
+def test_optional_fields_take_defaults() -> None:
+    d = _inverter_dict()
+    minimal = {k: d[k] for k in ("shape", "supports", "input_port", "output_port")}
+    problem = DesignProblem.from_dict(minimal)
+    assert problem.volfrac == 0.3
+    assert problem.optimiser == "oc"
+    assert problem.symmetry is None
+
+
+def _set(d: dict[str, Any], path: str, value: object) -> dict[str, Any]:
+    *keys, last = path.split(".")
+    node: Any = d
+    for key in keys:
+        node = node[int(key)] if key.isdigit() else node[key]
+    if last.isdigit():
+        node[int(last)] = value
+    else:
+        node[last] = value
+    return d
+
+
+@pytest.mark.parametrize(
+    ("path", "value", "message"),
+    [
+        ("shape", [12, 6, 3, 2], "shape"),
+        ("shape", [12, 0], "shape"),
+        ("shape", [12.5, 6], r"shape\[0\]"),
+        ("volfrac", 1.0, "volfrac"),
+        ("volfrac", 0.0, "volfrac"),
+        ("rmin", 0.0, "rmin"),
+        ("penal", 0.5, "penal"),
+        ("e_min", 2.0, "e_min"),
+        ("nu", 0.5, "nu"),
+        ("move", 0.0, "move"),
+        ("max_iter", 0, "max_iter"),
+        ("optimiser", "sqp", "optimiser"),
+        ("supports", [], "supports"),
+        ("supports.0.fix", ["w"], r"supports\[0\].fix"),
+        ("supports.0.box", {"x": [0, 13]}, r"supports\[0\].box.x.*outside"),
+        ("supports.0.box", {"x": [3, 1]}, r"supports\[0\].box.x"),
+        ("supports.0.box", {"x": [0.2, 0.8]}, r"supports\[0\].box: selects no nodes"),
+        ("supports.0.box", {"z": [0, 1]}, r"supports\[0\].box.z"),
+        ("input_port.box", {"x": [-1, 0]}, r"input_port.box.x"),
+        ("input_port.direction", [1, 0, 0], r"input_port.direction"),
+        ("input_port.direction", [0, 0], r"input_port.direction"),
+        ("input_port.force", 0.0, r"input_port.force"),
+        ("output_port.spring", -1.0, r"output_port.spring"),
+        ("output_port.box", {"y": [7, 8]}, r"output_port.box.y"),
+        ("passive_void", [{"x": [0, 0.2]}], r"passive_void\[0\]: selects no elements"),
+        ("passive_solid", [{"x": [0, 12]}], "volfrac"),
+        ("stiff", [{"box": {"x": [0, 2]}, "alpha": 0.0}], r"stiff\[0\].alpha"),
+        ("symmetry", {"axis": "z", "side": "min"}, "symmetry.axis"),
+        ("symmetry", {"axis": "y", "side": "top"}, "symmetry.side"),
+    ],
+)
+def test_bad_problems_name_the_field(path: str, value: object, message: str) -> None:
+    with pytest.raises(ProblemError, match=message):
+        DesignProblem.from_dict(_set(_inverter_dict(), path, value))
+
+
+def test_unknown_and_missing_fields() -> None:
+    d = _inverter_dict()
+    with pytest.raises(ProblemError, match=r"problem: unknown field\(s\) \['volume'\]"):
+        DesignProblem.from_dict(d | {"volume": 0.3})
+    del d["output_port"]
+    with pytest.raises(ProblemError, match=r"missing field\(s\) \['output_port'\]"):
+        DesignProblem.from_dict(d)
+
+
+def test_overlapping_passive_regions() -> None:
+    d = _inverter_dict() | {"passive_solid": [{"x": [0, 2]}], "passive_void": [{"x": [1, 3]}]}
+    with pytest.raises(ProblemError, match="passive_void: overlaps passive_solid"):
+        DesignProblem.from_dict(d)
+
+
+def test_box_selection_convention() -> None:
+    shape = (10, 4)
+    corner = Box(x=(0, 2), y=(0, 1))
+    assert corner.element_ranges(shape) == (range(0, 2), range(0, 1))
+    assert corner.node_ranges(shape) == (range(0, 3), range(0, 2))
+    assert Box(x=(10, 10)).node_ranges(shape) == (range(10, 11), range(0, 5))
