@@ -1,19 +1,18 @@
-"""The topology designer's speed on the standard gripper problems, each beside a plain
-``scipy.sparse.linalg.spsolve`` loop on the same problem. Prints; asserts nothing.
+"""The topology designer's speed on the standard gripper problems, each backend beside a
+plain ``scipy.sparse.linalg.spsolve`` loop on the same problem. Prints; asserts nothing.
 
-    python bench/bench_designer.py [--spsolve-iterations N]
+    python bench/bench_designer.py [--full]
 
-- 2D gripper 120 x 60, 200 iterations (target <= 5 s), 3D gripper 40 x 20 x 10, 200
-  iterations (target <= 40 s), each with every linear-solver backend available here;
-- the spsolve reference runs ``--spsolve-iterations`` iterations (default 200 in 2D, 5 in
-  3D) and is scaled to 200 when it ran fewer: the iterations all cost the same (one
-  assembly, two solves), and the figure says it was scaled.
+2D gripper 120 x 60 (target: 200 iterations in <= 5 s) and 3D gripper 40 x 20 x 10
+(target: 200 iterations in <= 40 s). The default backend runs all 200 iterations; the
+slow references run a few (``SAMPLED``) and are scaled to 200, which the figure says:
+every iteration costs the same (one assembly, one factorisation, two solves), since the
+tolerance is 0 and none stops early. ``--full`` runs every backend for all 200.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import time
 
 from trusstouch.designer.cases import gripper_finger
@@ -22,43 +21,43 @@ from trusstouch.designer.model import MechanismModel
 from trusstouch.designer.optimise import optimise
 
 ITERATIONS = 200
+TARGET_S = {2: 5.0, 3: 40.0}
+SAMPLED = {(2, "spsolve"): 20, (3, "spsolve"): 2, (3, "cholmod"): 3, (3, "scipy"): 3}
 
 
-def timed(dim: int, backend: str, iterations: int) -> tuple[float, float]:
-    """Seconds for ``iterations`` iterations (tol 0, so none stop early), and u_out."""
+def per_iteration(dim: int, backend: str, iterations: int) -> float:
+    """Mean seconds per iteration over ``iterations`` iterations, setup included."""
     problem = gripper_finger(dim=dim, max_iter=iterations, tol=0.0)
     start = time.perf_counter()
-    design = optimise(problem, solver=backend)
-    return time.perf_counter() - start, design.objective
+    optimise(problem, solver=backend)
+    return (time.perf_counter() - start) / iterations
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--spsolve-iterations", type=int, nargs=2, default=[ITERATIONS, 5])
+    parser.add_argument("--full", action="store_true", help="no sampling: 200 iterations each")
     args = parser.parse_args()
-    print(f"threads: OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}")
-    for dim, target, reference_iterations in zip(
-        (2, 3), (5.0, 40.0), args.spsolve_iterations, strict=True
-    ):
+    for dim in (2, 3):
         problem = gripper_finger(dim=dim)
-        model = MechanismModel(problem, "scipy")
+        pattern = MechanismModel(problem, "scipy").assembler.pattern
         shape = " x ".join(map(str, problem.shape))
-        print(f"\n{dim}D gripper {shape}: {model.assembler.pattern.n} free dofs")
-        n = min(reference_iterations, ITERATIONS)
-        ref_s, _ = timed(dim, "spsolve", n)
-        ref_200 = ref_s * ITERATIONS / n
-        scaled = "" if n == ITERATIONS else f" (scaled from {n} iterations, {ref_s:.2f} s)"
-        print(f"  {'spsolve':12s} {ITERATIONS} iterations {ref_200:8.2f} s{scaled}")
-        for backend in (b for b in BACKENDS if b != "spsolve"):
-            if backend not in available_backends(model.assembler.pattern):
+        print(f"{dim}D gripper {shape}, {pattern.n} free dofs, {ITERATIONS} iterations:")
+        times: dict[str, float] = {}
+        for backend in ("spsolve", *(b for b in BACKENDS if b != "spsolve")):
+            if backend not in available_backends(pattern):
                 print(f"  {backend:12s} not available here")
                 continue
-            seconds, u_out = timed(dim, backend, ITERATIONS)
-            verdict = "meets" if seconds <= target else "misses"
-            print(
-                f"  {backend:12s} {ITERATIONS} iterations {seconds:8.2f} s, u_out {u_out:.6g}:"
-                f" {ref_200 / seconds:6.1f}x spsolve, {verdict} the {target:.0f} s target"
-            )
+            n = ITERATIONS if args.full else SAMPLED.get((dim, backend), ITERATIONS)
+            times[backend] = ITERATIONS * per_iteration(dim, backend, n)
+            scaled = "" if n == ITERATIONS else f" (scaled from {n})"
+            line = f"  {backend:12s} {times[backend]:8.1f} s{scaled}"
+            if backend != "spsolve":
+                verdict = "meets" if times[backend] <= TARGET_S[dim] else "misses"
+                line += (
+                    f": {times['spsolve'] / times[backend]:5.1f}x the spsolve loop,"
+                    f" {verdict} the {TARGET_S[dim]:.0f} s target"
+                )
+            print(line, flush=True)
 
 
 if __name__ == "__main__":
