@@ -77,6 +77,7 @@ def test_mavproxy_watches_and_commands_the_robot(small_model: TactileModel, tmp_
         Lines(robot.stdout).wait_for("serving MAVLink", 30)
         out = Lines(gcs.stdout)
         out.wait_for("Detected vehicle 1:191", 30)  # the robot's heartbeat
+        gcs.stdin.write("set flushlogs 1\n")  # its telemetry log is read below
         gcs.stdin.write("long DO_GRIPPER 1 0\n")  # open the gripper that holds the robot
         gcs.stdin.flush()
         out.wait_for("DO_GRIPPER: DENIED", 10)
