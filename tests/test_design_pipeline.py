@@ -14,6 +14,7 @@ from trusstouch.cli.main import main
 from trusstouch.sim.gripper_description import load_gripper
 from trusstouch.skills.dataset import load_dataset
 from trusstouch.skills.model import TactileModel
+from trusstouch.studies.design_run import DesignRequest, run_design
 
 
 def _png(path: Path) -> bool:
@@ -83,3 +84,31 @@ def test_bad_design_requests_give_one_clear_line(
     assert "not JSON" in capsys.readouterr().err
     assert main(["design", "--case", "inverter", "--dim", "3", "--out", str(tmp_path)]) == 2
     assert "gripper case only" in capsys.readouterr().err
+
+
+def test_an_interrupted_design_resumes_to_the_same_result(tmp_path: Path) -> None:
+    request = DesignRequest.from_dict(
+        {
+            "id": "r",
+            "case": "inverter",
+            "case_options": {"nelx": 24, "nely": 12, "tol": 0.0, "max_iter": 30},
+        }
+    )
+    whole = run_design(request, tmp_path / "whole")
+    seen: list[int] = []
+    cut = run_design(
+        request,
+        tmp_path / "cut",
+        lambda label, r: seen.append(r.iteration),
+        should_stop=lambda: len(seen) >= 17,
+    )
+    assert cut["run"]["cancelled"]
+    assert cut["run"]["iterations"] == 17
+    assert "stl" not in cut["files"]  # a cancelled design exports nothing but its densities
+    resumed = run_design(request, tmp_path / "cut", resume=True)
+    assert resumed["run"]["iterations"] == 30
+    assert resumed["run"]["objective"] == whole["run"]["objective"]
+    np.testing.assert_array_equal(
+        np.load(tmp_path / "cut" / "r" / "densities.npz")["densities"],
+        np.load(tmp_path / "whole" / "r" / "densities.npz")["densities"],
+    )
