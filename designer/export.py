@@ -92,10 +92,12 @@ def write_densities(path: Path, design: Design) -> Path:
     return path
 
 
-def design_record(design: Design, fab: Fabrication, files: dict[str, str]) -> dict[str, Any]:
+def design_record(
+    design: Design, fab: Fabrication, perf: Performance, files: dict[str, str]
+) -> dict[str, Any]:
     """The JSON design record: the problem, how it was made, how the run went, the figures
-    of merit (input force, output force and their ratio at ``fab.u_in_mm``), the files."""
-    perf = figures(design, fab)
+    of merit ``perf`` (:func:`figures`: input force, output force and their ratio at
+    ``fab.u_in_mm``), the files."""
     last = design.history[-1] if design.history else None
     return {
         "schema": RECORD_SCHEMA,

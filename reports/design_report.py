@@ -27,8 +27,7 @@ def _draw_density(ax: Any, design: Design, fab: Fabrication) -> None:
         ax.set_ylabel("y [mm]")
         return
     verts, faces = surface(design, fab)
-    mesh = Poly3DCollection(verts[faces], facecolor="#8aa", edgecolor="none", alpha=1.0)
-    mesh.set_facecolor(_shade(verts[faces]))
+    mesh = Poly3DCollection(verts[faces], facecolors=_shade(verts[faces]), edgecolor="none")
     ax.add_collection3d(mesh)
     lo, hi = verts.min(axis=0), verts.max(axis=0)
     ax.set_xlim(lo[0], hi[0])

@@ -56,8 +56,9 @@ def designed_gripper(
     solid = x > SOLID
     length = x.shape[0] * h
     # Thickness: the median depth of material across the jaw, over the columns that have any.
-    depth = solid.reshape(x.shape[0], -1).sum(axis=1) if x.ndim == 2 else solid.sum(axis=1)
-    depth = depth.mean(axis=1) if depth.ndim == 2 else depth
+    depth = solid.sum(axis=1)  # per column (and per z layer in 3D)
+    if depth.ndim == 2:
+        depth = depth.mean(axis=1)
     columns = depth[depth > 0]
     if len(columns) == 0:
         raise ValueError("the design has no material to make a finger of")

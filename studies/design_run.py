@@ -141,12 +141,12 @@ def run_design(
         resume=checkpoint.path if resume and checkpoint.path.exists() else None,
     )
     files = {"densities": write_densities(out / "densities.npz", design).name}
-    if design.cancelled:
-        record = design_record(design, fab, files)
-        write_record(out / "design.json", {"id": request.id, **record})
-        return {"id": request.id, **record}
-    files["stl"] = write_stl(out / "design.stl", design, fab).name
     perf = figures(design, fab)
+    if design.cancelled:
+        record = {"id": request.id, **design_record(design, fab, perf, files)}
+        write_record(out / "design.json", record)
+        return record
+    files["stl"] = write_stl(out / "design.stl", design, fab).name
     gripper = designed_gripper(design, perf, fab, request.id)
     files["gripper"] = "gripper.yaml"
     write_designed_gripper(out / files["gripper"], gripper)
@@ -164,11 +164,13 @@ def run_design(
                 fab,
             ).name
         )
-        for label, d in (("with stiffer regions", design), ("without", plain)):
-            p = figures(d, fab)
+        for label, d, p in (
+            ("with stiffer regions", design, perf),
+            ("without", plain, figures(plain, fab)),
+        ):
             comparison.append((label, d.objective, p.output_stiffness, p.f_out))
     files["report"] = "report.html"
-    record = {"id": request.id, **design_record(design, fab, files)}
+    record = {"id": request.id, **design_record(design, fab, perf, files)}
     record["gripper"] = gripper["fingers"]
     if comparison:
         record["comparison"] = [
