@@ -8,7 +8,12 @@ Backends, chosen by name:
 * ``"scipy"``: SuperLU (``scipy.sparse.linalg.splu``) in symmetric mode on the full matrix;
 * ``"spsolve"``: reference mode, ``scipy.sparse.linalg.spsolve`` on the full matrix once per
   right-hand side (no factorisation kept);
-* ``"auto"``: the first available of these, in this order.
+* ``"mgcg"``: conjugate gradients preconditioned by geometric multigrid on the grid
+  (:mod:`multigrid`), iterative to a relative residual of 1e-6, each solve starting from the
+  last one's solution;
+* ``"auto"``: ``"mgcg"`` for a 3D grid of at least ``MGCG_MIN_DOFS`` dofs, where a direct
+  factorisation's cost grows fastest, otherwise the first available direct backend in the
+  order above.
 
 cholespy's wheels bundle the reference BLAS, so its CHOLMOD runs slower than the
 multifrontal backend here.
@@ -28,13 +33,15 @@ from threadpoolctl import ThreadpoolController
 
 from trusstouch.designer.assembly import LowerPattern
 from trusstouch.designer.multifrontal import Multifrontal
+from trusstouch.designer.multigrid import Multigrid
 
 try:
     import cholespy
 except ImportError:  # pragma: no cover - depends on the environment
     cholespy = None
 
-BACKENDS = ("multifrontal", "cholmod", "scipy", "spsolve")
+BACKENDS = ("multifrontal", "cholmod", "scipy", "spsolve", "mgcg")
+MGCG_MIN_DOFS = 20_000
 P = ParamSpec("P")
 R = TypeVar("R")
 
@@ -62,8 +69,11 @@ LEAF_NODES = 16  # nested dissection stops at blocks of this many nodes
 class Factor(Protocol):
     """A factorised matrix."""
 
-    def solve(self, rhs: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Solutions for the columns of ``rhs`` (n, k)."""
+    def solve(
+        self, rhs: NDArray[np.float64], guess: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
+        """Solutions for the columns of ``rhs`` (n, k); ``guess`` is a starting point for an
+        iterative backend (a direct one needs none)."""
         ...
 
 
@@ -81,7 +91,7 @@ def available_backends(pattern: LowerPattern) -> tuple[str, ...]:
     """The backends usable here for ``pattern``."""
     missing = {"cholmod"} if cholespy is None else set()
     if pattern.dof_grid is None:
-        missing.add("multifrontal")
+        missing |= {"multifrontal", "mgcg"}
     return tuple(b for b in BACKENDS if b not in missing)
 
 
@@ -89,7 +99,9 @@ def make_solver(pattern: LowerPattern, backend: str = "auto") -> Solver:
     """A solver for ``pattern`` using ``backend`` (see the module doc)."""
     available = available_backends(pattern)
     if backend == "auto":
-        backend = available[0]
+        grid = pattern.dof_grid
+        large_3d = grid is not None and grid.ndim == 4 and pattern.n >= MGCG_MIN_DOFS
+        backend = "mgcg" if large_3d else available[0]
     if backend not in BACKENDS:
         raise ValueError(f"unknown linear-solver backend {backend!r}, expected one of {BACKENDS}")
     if backend not in available:
@@ -98,6 +110,8 @@ def make_solver(pattern: LowerPattern, backend: str = "auto") -> Solver:
     if backend == "multifrontal":
         assert pattern.dof_grid is not None
         return Multifrontal(pattern, pattern.dof_grid, LEAF_NODES)
+    if backend == "mgcg":
+        return Multigrid(pattern, lambda coarse: make_solver(coarse, "multifrontal"))
     if backend == "cholmod":
         return _Cholmod(pattern)
     return _SciPy(pattern, factorise=backend == "scipy")
@@ -107,7 +121,9 @@ class _CholmodFactor:
     def __init__(self, solver: Any) -> None:
         self._solver = solver
 
-    def solve(self, rhs: NDArray[np.float64]) -> NDArray[np.float64]:
+    def solve(
+        self, rhs: NDArray[np.float64], guess: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
         rhs = np.ascontiguousarray(rhs, dtype=np.float64)
         x = np.empty_like(rhs)
         self._solver.solve(rhs, x)
@@ -137,7 +153,9 @@ class _SuperLUFactor:
             options={"SymmetricMode": True},
         )
 
-    def solve(self, rhs: NDArray[np.float64]) -> NDArray[np.float64]:
+    def solve(
+        self, rhs: NDArray[np.float64], guess: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
         return np.asarray(self._lu.solve(rhs))
 
 
@@ -145,7 +163,9 @@ class _SpsolveFactor:
     def __init__(self, matrix: sp.csc_matrix) -> None:
         self._matrix = matrix
 
-    def solve(self, rhs: NDArray[np.float64]) -> NDArray[np.float64]:
+    def solve(
+        self, rhs: NDArray[np.float64], guess: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
         columns = [spla.spsolve(self._matrix, rhs[:, k]) for k in range(rhs.shape[1])]
         return np.stack(columns, axis=1)
 

@@ -17,11 +17,13 @@ from trusstouch.designer.problem import AXES, DesignProblem, Port, ProblemError,
 
 @dataclass(frozen=True)
 class Evaluation:
-    """u_out = Lᵀ U at some physical densities, its gradient w.r.t. them and U (all dofs)."""
+    """u_out = Lᵀ U at some physical densities, its gradient w.r.t. them, U (all dofs) and
+    the free-dof state and adjoint solutions (n, 2), the next evaluation's starting guess."""
 
     u_out: float
     gradient: NDArray[np.float64]
     displacement: NDArray[np.float64]
+    solution: NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -93,17 +95,21 @@ class MechanismModel:
         """CSC data of the structure's reduced stiffness matrix, without port springs."""
         return self.assembler.assemble(self.moduli(xphys))
 
-    def evaluate(self, xphys: NDArray[np.float64]) -> Evaluation:
+    def evaluate(
+        self, xphys: NDArray[np.float64], guess: NDArray[np.float64] | None = None
+    ) -> Evaluation:
         """Output displacement and its adjoint gradient: with K λ = L (K symmetric, one
-        factorisation for both solves), ∂u_out/∂x̃_e = -λ_eᵀ (∂K_e/∂x̃_e) u_e."""
+        factorisation for both solves), ∂u_out/∂x̃_e = -λ_eᵀ (∂K_e/∂x̃_e) u_e. ``guess``
+        (a previous evaluation's ``solution``) starts an iterative solver."""
         p = self.problem
         data = self.structure(xphys) + self.input.spring + self.output.spring
         solution = self.solver.factorise(data).solve(
-            np.column_stack((self.load, self.output.selector))
+            np.column_stack((self.load, self.output.selector)), guess
         )
         u = self.assembler.expand(solution[:, 0])
         lam = self.assembler.expand(solution[:, 1])
         edof = self.grid.edof
         coupling = np.einsum("ij,ij->i", lam[edof] @ self.ke, u[edof])
         slope = self.alpha * p.penal * xphys ** (p.penal - 1.0) * (p.e0 - p.e_min)
-        return Evaluation(float(self.output.selector @ solution[:, 0]), -slope * coupling, u)
+        u_out = float(self.output.selector @ solution[:, 0])
+        return Evaluation(u_out, -slope * coupling, u, solution)

@@ -250,7 +250,9 @@ class MultifrontalFactor:
     ) -> None:
         self._n, self._levels, self._factors = n, levels, factors
 
-    def solve(self, rhs: NDArray[np.float64]) -> NDArray[np.float64]:
+    def solve(
+        self, rhs: NDArray[np.float64], guess: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
         n, width = self._n, rhs.shape[1]
         x = np.zeros((n + 1, width))  # row n: the padding's zero
         x[:n] = rhs

@@ -88,7 +88,7 @@ def optimise(
             cancelled = True
             break
         xphys = dfilter.physical(state.x)
-        evaluation = model.evaluate(xphys)
+        evaluation = model.evaluate(xphys, state.guess)
         gain = dfilter.chain(evaluation.gradient)
         mma, scale = state.mma, state.objective_scale
         if mma is None:
@@ -113,7 +113,9 @@ def optimise(
             _grayness(xphys[model.active]),
             elapsed0 + time.perf_counter() - started,
         )
-        state = LoopState(record.iteration, x_new, mma, (*state.history, record), scale)
+        state = LoopState(
+            record.iteration, x_new, mma, (*state.history, record), scale, evaluation.solution
+        )
         if on_iteration is not None:
             on_iteration(record)
         if checkpoint is not None and state.iteration % checkpoint.every == 0:
@@ -127,7 +129,7 @@ def optimise(
     return Design(
         problem=p,
         densities=xphys.reshape(p.shape),
-        objective=model.evaluate(xphys).u_out,
+        objective=model.evaluate(xphys, state.guess).u_out,
         history=state.history,
         converged=converged,
         cancelled=cancelled,

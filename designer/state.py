@@ -33,13 +33,15 @@ class IterationRecord:
 @dataclass(frozen=True)
 class LoopState:
     """Everything the next iteration depends on; ``objective_scale`` normalises MMA's
-    objective (fixed at its first iteration, 0 before)."""
+    objective (fixed at its first iteration, 0 before); ``guess`` is the last state and
+    adjoint solution, where an iterative solver starts (None before the first)."""
 
     iteration: int
     x: NDArray[np.float64]
     mma: MMAState | None
     history: tuple[IterationRecord, ...]
     objective_scale: float
+    guess: NDArray[np.float64] | None = None
 
 
 def _fingerprint(problem: DesignProblem) -> str:
@@ -57,6 +59,8 @@ def save_state(path: Path, state: LoopState, problem: DesignProblem) -> None:
         ),
         "objective_scale": np.array(state.objective_scale),
     }
+    if state.guess is not None:
+        arrays["guess"] = state.guess
     if state.mma is not None:
         arrays |= {
             f"mma_{f.name}": np.asarray(getattr(state.mma, f.name)) for f in fields(MMAState)
@@ -85,6 +89,12 @@ def load_state(path: Path, problem: DesignProblem) -> LoopState:
         history = tuple(
             IterationRecord(int(row[0]), *map(float, row[1:])) for row in data["history"]
         )
+        guess = data.get("guess")
         return LoopState(
-            int(data["iteration"]), data["x"], mma, history, float(data["objective_scale"])
+            int(data["iteration"]),
+            data["x"],
+            mma,
+            history,
+            float(data["objective_scale"]),
+            guess,
         )

@@ -118,12 +118,23 @@ def test_backends_agree(dim: int) -> None:
     rhs = np.column_stack((model.load, model.output.selector))
     backends = available_backends(model.assembler.pattern)
     assert {"multifrontal", "scipy", "spsolve"} <= set(backends)
+    direct = [b for b in backends if b != "mgcg"]
     results = {
-        b: make_solver(model.assembler.pattern, b).factorise(data).solve(rhs) for b in backends
+        b: make_solver(model.assembler.pattern, b).factorise(data).solve(rhs) for b in direct
     }
     reference = results["spsolve"]
     for backend, u in results.items():
         assert np.abs(u - reference).max() <= 1e-9 * np.abs(reference).max(), backend
+    # the iterative backend: to its relative residual, and u_out to about the same
+    u = make_solver(model.assembler.pattern, "mgcg").factorise(data).solve(rhs)
+    indptr, indices, source = model.assembler.pattern.mirrored()
+    full = sp.csr_matrix((data[source], indices, indptr))
+    residual = np.linalg.norm(full @ u - rhs, axis=0) / np.linalg.norm(rhs, axis=0)
+    assert residual.max() <= 1e-6
+    selector = model.output.selector
+    assert abs(selector @ u[:, 0] - selector @ reference[:, 0]) <= 1e-5 * abs(
+        selector @ reference[:, 0]
+    )
 
 
 def test_unknown_backend() -> None:

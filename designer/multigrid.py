@@ -1,0 +1,323 @@
+"""Multigrid-preconditioned conjugate gradients on a grid's matrix (backend ``"mgcg"``).
+
+The grid is coarsened by two along every axis whose element count is even, until the
+coarse matrix is small; the prolongation P is (bi/tri)linear between the nested grids and
+each coarse matrix is Galerkin's Pᵀ A P. That product is linear in A's entries, so it is
+precomputed once as a sparse map from a level's CSC data to the next one's: a coarse
+matrix then costs one sparse product per factorisation, whatever the densities. The
+preconditioner is a V-cycle with damped Jacobi smoothing and the coarsest level factorised
+directly; the columns of a solve are independent CG runs on a pool of threads (numpy's and
+scipy's kernels release the GIL), so state and adjoint share the two cores.
+
+The solve is iterative: its relative residual is at most ``rtol``, not exact.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from trusstouch.designer.assembly import LowerPattern
+
+if TYPE_CHECKING:
+    from trusstouch.designer.linsolve import Factor, Solver
+
+Index = NDArray[np.int64]
+
+
+class ConvergenceError(RuntimeError):
+    """Conjugate gradients did not reach the tolerance within the iteration cap."""
+
+
+def _interpolation_1d(elements: int) -> sp.csr_matrix:
+    """Linear interpolation from the nodes of ``elements // 2`` elements to ``elements + 1``
+    nodes (``elements`` even)."""
+    fine = np.arange(elements + 1)
+    rows = np.concatenate((fine, fine[1::2]))
+    cols = np.concatenate((fine // 2, fine[1::2] // 2 + 1))
+    weights = np.concatenate((np.where(fine % 2 == 0, 1.0, 0.5), np.full(elements // 2, 0.5)))
+    return sp.csr_matrix((weights, (rows, cols)), shape=(elements + 1, elements // 2 + 1))
+
+
+def coarsen(dof_grid: Index) -> tuple[sp.csr_matrix, Index] | None:
+    """Prolongation from the coarser grid's free dofs to ``dof_grid``'s and the coarser
+    grid's own dof grid; None when no axis has an even element count above one.
+
+    ``dof_grid`` (*node_shape, dim) holds each node component's matrix index, -1 for a held
+    one; a coarse dof is held where its coinciding fine dof is.
+    """
+    *node_shape, dim = dof_grid.shape
+    halve = [(n - 1) % 2 == 0 and n > 2 for n in node_shape]
+    if not any(halve):
+        return None
+    factors = [
+        _interpolation_1d(n - 1) if h else sp.identity(n, format="csr")
+        for n, h in zip(node_shape, halve, strict=True)
+    ]
+    nodes = factors[0]
+    for f in factors[1:]:
+        nodes = sp.kron(nodes, f, format="csr")
+    full = sp.kron(nodes, sp.identity(dim), format="csr")
+    coarse_grid = dof_grid[tuple(slice(None, None, 2) if h else slice(None) for h in halve)]
+    fine_index, coarse_index = dof_grid.reshape(-1), coarse_grid.reshape(-1)
+    fine_free, coarse_free = np.flatnonzero(fine_index >= 0), np.flatnonzero(coarse_index >= 0)
+    numbered = np.full(coarse_index.shape, -1, dtype=np.int64)
+    numbered[coarse_free] = np.arange(len(coarse_free))
+    # the free dofs' matrix indices run in the order of their full dof numbers
+    assert np.all(np.diff(fine_index[fine_free]) > 0)
+    prolong = full[fine_free][:, coarse_free].tocsr()
+    prolong.eliminate_zeros()
+    return prolong, numbered.reshape(coarse_grid.shape)
+
+
+def _expand(counts: Index) -> tuple[Index, Index]:
+    """For items with ``counts[i]`` children each: every child's item and its rank."""
+    item = np.repeat(np.arange(len(counts)), counts)
+    starts = np.cumsum(counts) - counts
+    return item, np.arange(len(item)) - starts[item]
+
+
+def galerkin(
+    pattern: LowerPattern, prolong: sp.csr_matrix, coarse_grid: Index
+) -> tuple[sp.csr_matrix, LowerPattern]:
+    """The map G with coarse data = G @ fine data for Pᵀ A P, both matrices as the CSC data
+    of their lower triangle, and the coarse pattern."""
+    cols = np.repeat(np.arange(pattern.n), np.diff(pattern.indptr))
+    rows = pattern.indices.astype(np.int64)
+    counts = np.diff(prolong.indptr)
+    # every (coarse parent k of row i) x (coarse parent l of column j) of each fine entry
+    entry, rank = _expand(counts[rows])
+    k_pos = prolong.indptr[rows[entry]] + rank
+    entry2, rank2 = _expand(counts[cols[entry]])
+    l_pos = prolong.indptr[cols[entry[entry2]]] + rank2
+    source = entry[entry2]
+    pk, pl = prolong.indices[k_pos[entry2]], prolong.indices[l_pos]
+    weight = prolong.data[k_pos[entry2]] * prolong.data[l_pos]
+    # an off-diagonal fine entry stands for A_ij and A_ji: both land on a coarse diagonal,
+    # one of them elsewhere; a fine diagonal entry's pairs (k, l) and (l, k) are one slot
+    diagonal = rows[source] == cols[source]
+    keep = ~diagonal | (pk >= pl)
+    weight = np.where(~diagonal & (pk == pl), 2.0 * weight, weight)[keep]
+    source, pk, pl = source[keep], pk[keep], pl[keep]
+    n = int(prolong.shape[1])
+    keys, slot = np.unique(np.minimum(pk, pl) * n + np.maximum(pk, pl), return_inverse=True)
+    column_counts = np.bincount(keys // n, minlength=n)
+    coarse = LowerPattern(
+        n,
+        np.concatenate(([0], np.cumsum(column_counts))).astype(np.int32),
+        (keys % n).astype(np.int32),
+        coarse_grid,
+    )
+    g = sp.csr_matrix((weight, (slot, source)), shape=(len(keys), len(rows)))
+    return g, coarse
+
+
+@dataclass(frozen=True)
+class _Level:
+    """One level's pattern, the map of its data to the next coarser level's, and the
+    prolongation from that level (None on the coarsest)."""
+
+    pattern: LowerPattern
+    mirror: tuple[NDArray[np.int32], NDArray[np.int32], NDArray[np.int64]]
+    diagonal: Index  # positions of the diagonal in the CSC data
+    restrict: sp.csr_matrix | None
+    prolong: sp.csr_matrix | None
+
+
+class Multigrid:
+    """Symbolic setup of the level hierarchy, done once; :meth:`factorise` per matrix."""
+
+    backend = "mgcg"
+
+    def __init__(
+        self,
+        pattern: LowerPattern,
+        coarse_solver: Callable[[LowerPattern], Solver],
+        *,
+        coarse_dofs: int = 6000,
+        rtol: float = 1e-6,
+        max_iter: int = 500,
+        degree: int = 3,
+        smoothing_ratio: float = 0.15,
+    ) -> None:
+        """``coarse_solver`` makes the direct solver of the coarsest pattern (a linsolve
+        Solver); the grid is coarsened while a level has more than ``coarse_dofs`` dofs."""
+        if pattern.dof_grid is None:
+            raise ValueError("multigrid needs the matrix's grid (pattern.dof_grid)")
+        self.rtol, self.max_iter, self.degree = rtol, max_iter, degree
+        self.smoothing_ratio = smoothing_ratio
+        levels: list[_Level] = []
+        current = pattern
+        while True:
+            assert current.dof_grid is not None
+            step = coarsen(current.dof_grid) if current.n > coarse_dofs else None
+            restrict: sp.csr_matrix | None = None
+            prolong: sp.csr_matrix | None = None
+            coarser: LowerPattern | None = None
+            if step is not None:
+                prolong, coarse_grid = step
+                restrict, coarser = galerkin(current, prolong, coarse_grid)
+            levels.append(
+                _Level(
+                    current,
+                    current.mirrored(),
+                    current.indptr[:-1].astype(np.int64),
+                    restrict,
+                    None if prolong is None else prolong.astype(np.float32),
+                )
+            )
+            if coarser is None:
+                break
+            current = coarser
+        self._levels = levels
+        self._coarse = coarse_solver(current)
+        self.sizes = tuple(level.pattern.n for level in levels)
+
+    def factorise(self, data: NDArray[np.float64]) -> MultigridFactor:
+        """The preconditioner's levels for the matrix with lower-triangle CSC data ``data``."""
+        matrices: list[sp.csr_matrix] = []
+        smoothers: list[_Chebyshev] = []
+        for level in self._levels:
+            indptr, indices, source = level.mirror
+            n = level.pattern.n
+            values = data[source]
+            if not matrices:
+                system = sp.csr_matrix((values, indices, indptr), shape=(n, n))
+            matrix = sp.csr_matrix((values.astype(np.float32), indices, indptr), shape=(n, n))
+            matrices.append(matrix)
+            if level.restrict is not None:
+                smoothers.append(_Chebyshev.fit(matrix, data[level.diagonal], self))
+                data = level.restrict @ data
+        coarse = self._coarse.factorise(data)
+        prolongs = [level.prolong for level in self._levels[:-1]]
+        return MultigridFactor(self, system, matrices, smoothers, prolongs, coarse)
+
+
+@dataclass(frozen=True)
+class _Chebyshev:
+    """Chebyshev polynomial smoothing in the Jacobi-preconditioned matrix D⁻¹A on the
+    upper part [lower, upper] of its spectrum, the part coarse levels cannot see."""
+
+    inverse_diagonal: NDArray[np.float32]
+    lower: float
+    upper: float
+    degree: int
+
+    @classmethod
+    def fit(
+        cls, matrix: sp.csr_matrix, diagonal: NDArray[np.float64], setup: Multigrid
+    ) -> _Chebyshev:
+        """The upper bound is Gershgorin's for D⁻¹A's eigenvalues: never below the largest,
+        which keeps the smoother stable whatever the densities."""
+        inverse = (1.0 / diagonal).astype(np.float32)
+        upper = float((inverse * (abs(matrix) @ np.ones(matrix.shape[0], np.float32))).max())
+        return cls(inverse, setup.smoothing_ratio * upper, upper, setup.degree)
+
+    def smooth(
+        self, a: sp.csr_matrix, b: NDArray[np.float32], x: NDArray[np.float32] | None
+    ) -> NDArray[np.float32]:
+        """``x`` (zero when None) improved by the polynomial's ``degree`` steps (Saad,
+        Iterative Methods, algorithm 12.1)."""
+        theta, delta = (self.upper + self.lower) / 2.0, (self.upper - self.lower) / 2.0
+        sigma = theta / delta
+        rho = 1.0 / sigma
+        if x is None:
+            r, x = b.copy(), np.zeros_like(b)
+        else:
+            r = b - a @ x
+        d = self.inverse_diagonal * r / np.float32(theta)
+        for step in range(self.degree):
+            x += d
+            if step == self.degree - 1:
+                break
+            r -= a @ d
+            rho_next = 1.0 / (2.0 * sigma - rho)
+            d *= np.float32(rho_next * rho)
+            d += np.float32(2.0 * rho_next / delta) * (self.inverse_diagonal * r)
+            rho = rho_next
+        return x
+
+
+class MultigridFactor:
+    """A matrix with its V-cycle; :meth:`solve` runs preconditioned CG per column."""
+
+    def __init__(
+        self,
+        setup: Multigrid,
+        system: sp.csr_matrix,
+        matrices: list[sp.csr_matrix],
+        smoothers: list[_Chebyshev],
+        prolongs: list[sp.csr_matrix | None],
+        coarse: Factor,
+    ) -> None:
+        self._setup, self._system = setup, system
+        self._matrices, self._smoothers = matrices, smoothers
+        self._prolongs, self._coarse = prolongs, coarse
+        #: CG iterations of each column of the last solve.
+        self.iterations: tuple[int, ...] = ()
+
+    def _vcycle(self, level: int, b: NDArray[np.float32]) -> NDArray[np.float32]:
+        if level == len(self._matrices) - 1:
+            return self._coarse.solve(b[:, None].astype(np.float64))[:, 0].astype(np.float32)
+        a, smoother, p = self._matrices[level], self._smoothers[level], self._prolongs[level]
+        assert p is not None
+        x = smoother.smooth(a, b, None)
+        x += p @ self._vcycle(level + 1, p.T @ (b - a @ x))
+        return smoother.smooth(a, b, x)
+
+    def _precondition(self, r: NDArray[np.float64]) -> NDArray[np.float64]:
+        return self._vcycle(0, r.astype(np.float32)).astype(np.float64)
+
+    def _cg(
+        self, b: NDArray[np.float64], x0: NDArray[np.float64] | None
+    ) -> tuple[NDArray[np.float64], int]:
+        s, a = self._setup, self._system
+        target = s.rtol * float(np.linalg.norm(b))
+        if target == 0.0:
+            return np.zeros_like(b), 0
+        x = np.zeros_like(b) if x0 is None else x0
+        r = b.copy() if x0 is None else b - a @ x
+        if float(np.linalg.norm(r)) <= target:
+            return x, 0
+        z = self._precondition(r)
+        p = z.copy()
+        rz = float(r @ z)
+        for iteration in range(1, s.max_iter + 1):
+            ap = a @ p
+            step = rz / float(p @ ap)
+            x += step * p
+            r -= step * ap
+            if float(np.linalg.norm(r)) <= target:
+                return x, iteration
+            z = self._precondition(r)
+            rz, rz_old = float(r @ z), rz
+            p *= rz / rz_old
+            p += z
+        residual = float(np.linalg.norm(r)) / float(np.linalg.norm(b))
+        raise ConvergenceError(
+            f"multigrid CG did not reach the relative residual {s.rtol:g} in {s.max_iter}"
+            f" iterations (it is at {residual:.2e}): the matrix may be near-singular"
+        )
+
+    def solve(
+        self, rhs: NDArray[np.float64], guess: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
+        """Solutions for the columns of ``rhs`` (n, k) to the relative residual rtol,
+        starting from the columns of ``guess`` (zero when None)."""
+        columns = [np.ascontiguousarray(rhs[:, c], dtype=np.float64) for c in range(rhs.shape[1])]
+        starts = [None if guess is None else guess[:, c].copy() for c in range(len(columns))]
+        workers = min(len(columns), os.cpu_count() or 1)
+        if workers > 1:
+            with ThreadPoolExecutor(workers) as pool:
+                results = list(pool.map(self._cg, columns, starts))
+        else:
+            results = [self._cg(c, g) for c, g in zip(columns, starts, strict=True)]
+        self.iterations = tuple(it for _, it in results)
+        return np.stack([x for x, _ in results], axis=1)
