@@ -184,17 +184,17 @@ class Multigrid:
         """The preconditioner's levels for the matrix with lower-triangle CSC data ``data``."""
         matrices: list[sp.csr_matrix] = []
         smoothers: list[_Chebyshev] = []
-        for level in self._levels:
+        indptr, indices, source = self._levels[0].mirror
+        n = self._levels[0].pattern.n
+        system = sp.csr_matrix((data[source], indices, indptr), shape=(n, n))
+        for level in self._levels[:-1]:  # the coarsest is factorised, not smoothed
             indptr, indices, source = level.mirror
             n = level.pattern.n
-            values = data[source]
-            if not matrices:
-                system = sp.csr_matrix((values, indices, indptr), shape=(n, n))
-            matrix = sp.csr_matrix((values.astype(np.float32), indices, indptr), shape=(n, n))
+            matrix = sp.csr_matrix((data[source].astype(np.float32), indices, indptr), shape=(n, n))
             matrices.append(matrix)
-            if level.restrict is not None:
-                smoothers.append(_Chebyshev.fit(matrix, data[level.diagonal], self))
-                data = level.restrict @ data
+            smoothers.append(_Chebyshev.fit(matrix, data[level.diagonal], self))
+            assert level.restrict is not None
+            data = level.restrict @ data
         coarse = self._coarse.factorise(data)
         prolongs = [level.prolong for level in self._levels[:-1]]
         return MultigridFactor(self, system, matrices, smoothers, prolongs, coarse)
@@ -264,7 +264,7 @@ class MultigridFactor:
         self.iterations: tuple[int, ...] = ()
 
     def _vcycle(self, level: int, b: NDArray[np.float32]) -> NDArray[np.float32]:
-        if level == len(self._matrices) - 1:
+        if level == len(self._matrices):
             return self._coarse.solve(b[:, None].astype(np.float64))[:, 0].astype(np.float32)
         a, smoother, p = self._matrices[level], self._smoothers[level], self._prolongs[level]
         assert p is not None
