@@ -9,7 +9,7 @@ Backends, chosen by name:
 * ``"spsolve"``: reference mode, ``scipy.sparse.linalg.spsolve`` on the full matrix once per
   right-hand side (no factorisation kept);
 * ``"mgcg"``: conjugate gradients preconditioned by geometric multigrid on the grid
-  (:mod:`multigrid`), iterative to a relative residual of 1e-6, each solve starting from the
+  (:mod:`multigrid`), iterative to a relative residual of 1e-4, each solve starting from the
   last one's solution;
 * ``"auto"``: ``"mgcg"`` for a 3D grid of at least ``MGCG_MIN_DOFS`` dofs, where a direct
   factorisation's cost grows fastest, otherwise the first available direct backend in the

@@ -5,11 +5,14 @@ coarse matrix is small; the prolongation P is (bi/tri)linear between the nested 
 each coarse matrix is Galerkin's Pᵀ A P. That product is linear in A's entries, so it is
 precomputed once as a sparse map from a level's CSC data to the next one's: a coarse
 matrix then costs one sparse product per factorisation, whatever the densities. The
-preconditioner is a V-cycle with damped Jacobi smoothing and the coarsest level factorised
+preconditioner is a V-cycle with Chebyshev smoothing and the coarsest level factorised
 directly; the columns of a solve are independent CG runs on a pool of threads (numpy's and
 scipy's kernels release the GIL), so state and adjoint share the two cores.
 
-The solve is iterative: its relative residual is at most ``rtol``, not exact.
+The solve is iterative: its relative residual is at most ``rtol``, not exact. The default,
+1e-4, is what the design loop needs: on the 3D gripper's 200 iterations it ended on the
+design of 1e-6 in all but 0.04 % of the elements (solid or void at 0.5) and on its u_out
+to 7e-5, with 35 % fewer CG iterations.
 """
 
 from __future__ import annotations
@@ -84,6 +87,22 @@ def _expand(counts: Index) -> tuple[Index, Index]:
     return item, np.arange(len(item)) - starts[item]
 
 
+_TABLE_LIMIT = 1 << 26  # keys below this are numbered by a table (64 MB of int32)
+
+
+def _number(keys: Index, size: int) -> tuple[Index, Index]:
+    """``np.unique(keys, return_inverse=True)`` for keys in [0, size): through a table of
+    ``size`` entries when it is small enough, in linear time (sorting the 12 M keys of the
+    3D gripper took 1.7 s)."""
+    if size > _TABLE_LIMIT:
+        unique, inverse = np.unique(keys, return_inverse=True)
+        return unique, inverse.astype(np.int64)
+    present = np.zeros(size, dtype=bool)
+    present[keys] = True
+    number = np.cumsum(present, dtype=np.int32)
+    return np.flatnonzero(present).astype(np.int64), (number[keys] - 1).astype(np.int64)
+
+
 def galerkin(
     pattern: LowerPattern, prolong: sp.csr_matrix, coarse_grid: Index
 ) -> tuple[sp.csr_matrix, LowerPattern]:
@@ -107,7 +126,7 @@ def galerkin(
     weight = np.where(~diagonal & (pk == pl), 2.0 * weight, weight)[keep]
     source, pk, pl = source[keep], pk[keep], pl[keep]
     n = int(prolong.shape[1])
-    keys, slot = np.unique(np.minimum(pk, pl) * n + np.maximum(pk, pl), return_inverse=True)
+    keys, slot = _number(np.minimum(pk, pl) * n + np.maximum(pk, pl), n * n)
     column_counts = np.bincount(keys // n, minlength=n)
     coarse = LowerPattern(
         n,
@@ -142,7 +161,7 @@ class Multigrid:
         coarse_solver: Callable[[LowerPattern], Solver],
         *,
         coarse_dofs: int = 6000,
-        rtol: float = 1e-6,
+        rtol: float = 1e-4,
         max_iter: int = 500,
         degree: int = 3,
         smoothing_ratio: float = 0.15,

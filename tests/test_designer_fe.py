@@ -12,6 +12,7 @@ from trusstouch.designer.filter import DensityFilter, filter_matrix
 from trusstouch.designer.linsolve import available_backends, make_solver
 from trusstouch.designer.mesh import Grid, element_stiffness
 from trusstouch.designer.model import MechanismModel
+from trusstouch.designer.multigrid import Multigrid
 
 
 def _dense(assembler: Assembler, data: np.ndarray) -> np.ndarray:
@@ -126,15 +127,17 @@ def test_backends_agree(dim: int) -> None:
     for backend, u in results.items():
         assert np.abs(u - reference).max() <= 1e-9 * np.abs(reference).max(), backend
     # the iterative backend: to its relative residual, and u_out to about the same
-    u = make_solver(model.assembler.pattern, "mgcg").factorise(data).solve(rhs)
+    mgcg = make_solver(model.assembler.pattern, "mgcg")
+    assert isinstance(mgcg, Multigrid)
+    u = mgcg.factorise(data).solve(rhs)
     indptr, indices, source = model.assembler.pattern.mirrored()
     full = sp.csr_matrix((data[source], indices, indptr))
     residual = np.linalg.norm(full @ u - rhs, axis=0) / np.linalg.norm(rhs, axis=0)
-    assert residual.max() <= 1e-6
+    assert residual.max() <= mgcg.rtol
     selector = model.output.selector
-    assert abs(selector @ u[:, 0] - selector @ reference[:, 0]) <= 1e-5 * abs(
-        selector @ reference[:, 0]
-    )
+    error = abs(selector @ u[:, 0] - selector @ reference[:, 0]) / abs(selector @ reference[:, 0])
+    print(f"mgcg: residuals {residual}, u_out relative error {error:.1e}")
+    assert error <= 10 * mgcg.rtol
 
 
 def test_unknown_backend() -> None:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from trusstouch.designer import linsolve
+from trusstouch.designer import linsolve, multigrid
 from trusstouch.designer.assembly import LowerPattern
 from trusstouch.designer.cases import gripper_finger
 from trusstouch.designer.linsolve import make_solver
@@ -31,8 +31,11 @@ def _system(dim: int) -> tuple[MechanismModel, np.ndarray, np.ndarray]:
     return model, data, np.column_stack((model.load, model.output.selector))
 
 
+@pytest.mark.parametrize("table", [True, False], ids=["by-table", "by-sort"])
 @pytest.mark.parametrize("dim", [2, 3])
-def test_galerkin_map_gives_pt_a_p(dim: int) -> None:
+def test_galerkin_map_gives_pt_a_p(dim: int, table: bool, monkeypatch: pytest.MonkeyPatch) -> None:
+    if not table:  # the coarse entries numbered by np.unique, as for a large coarse level
+        monkeypatch.setattr(multigrid, "_TABLE_LIMIT", 0)
     model, data, _ = _system(dim)
     pattern = model.assembler.pattern
     assert pattern.dof_grid is not None
@@ -98,7 +101,7 @@ def test_not_converging_is_a_clear_error() -> None:
         coarse_dofs=200,
         max_iter=2,
     )
-    with pytest.raises(ConvergenceError, match="did not reach the relative residual 1e-06 in 2"):
+    with pytest.raises(ConvergenceError, match=r"did not reach the relative residual 0\.0001 in 2"):
         mg.factorise(data).solve(rhs)
 
 
