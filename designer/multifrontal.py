@@ -13,6 +13,7 @@ so both solve sweeps are batched matrix products.
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -209,15 +210,29 @@ class Multifrontal:
                 )
             )
         self._levels = levels[::-1]  # deepest first
+        # each level's assembled fronts and update matrices, kept between factorisations:
+        # fresh megabyte buffers cost a page fault per page on every factorisation
+        self._scratch = [
+            (
+                np.empty(lv.own.size * (lv.own.shape[1] + lv.boundary.shape[1])),
+                np.empty(lv.own.shape[0] * lv.boundary.shape[1] ** 2),
+            )
+            for lv in self._levels
+        ]
+        self._busy = threading.Lock()
 
     def factorise(self, data: NDArray[np.float64]) -> MultifrontalFactor:
         """Factor of the matrix with lower-triangle CSC data ``data``."""
+        with self._busy:
+            return self._factorise(data)
+
+    def _factorise(self, data: NDArray[np.float64]) -> MultifrontalFactor:
         factors: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []
         children = np.zeros(0)
-        for level in self._levels:
+        for level, (columns, flat) in zip(self._levels, self._scratch, strict=True):
             count, k = level.own.shape
             b = level.boundary.shape[1]
-            columns = np.zeros(count * (k + b) * k)
+            columns.fill(0.0)
             src, dst = level.assemble
             columns[dst] = data[src]
             columns[level.pad] = 1.0
@@ -225,13 +240,15 @@ class Multifrontal:
                 columns[dst] -= children[src]
             front = columns.reshape(count, k + b, k)
             inverse = np.linalg.cholesky(front[:, :k])
-            for j in range(count):
-                inverse[j] = dtrtri(inverse[j], lower=1)[0]
+            for j in range(count):  # L⁻¹ in place, as the inverse of its transpose
+                dtrtri(inverse[j].T, lower=0, overwrite_c=1)
             l21 = front[:, k:] @ inverse.transpose(0, 2, 1)
-            update = np.empty((count, b, b))
-            for j in range(count if b else 0):  # lower triangle of L21 L21ᵀ, in place
-                dsyrk(1.0, l21[j].T, beta=0.0, c=update[j].T, trans=1, lower=0, overwrite_c=1)
-            flat = update.reshape(-1)
+            update = flat.reshape(count, b, b)
+            if count > 4 * b:  # many small fronts: one batched product beats a call each
+                np.matmul(l21, l21.transpose(0, 2, 1), out=update)
+            else:
+                for j in range(count if b else 0):  # lower triangle of L21 L21ᵀ, in place
+                    dsyrk(1.0, l21[j].T, beta=0.0, c=update[j].T, trans=1, lower=0, overwrite_c=1)
             for src, dst in level.passed_on:
                 flat[dst] += children[src]
             factors.append((inverse, l21))

@@ -6,8 +6,9 @@ each coarse matrix is Galerkin's Pᵀ A P. That product is linear in A's entries
 precomputed once as a sparse map from a level's CSC data to the next one's: a coarse
 matrix then costs one sparse product per factorisation, whatever the densities. The
 preconditioner is a V-cycle with Chebyshev smoothing and the coarsest level factorised
-directly; the columns of a solve are independent CG runs on a pool of threads (numpy's and
-scipy's kernels release the GIL), so state and adjoint share the two cores.
+directly; the columns of a solve are independent CG runs, on a pool of threads for a large
+grid (numpy's and scipy's kernels release the GIL), so state and adjoint share the two
+cores.
 
 The solve is iterative: its relative residual is at most ``rtol``, not exact. The default,
 1e-4, is what the design loop needs: on the 3D gripper's 200 iterations it ended on the
@@ -87,14 +88,16 @@ def _expand(counts: Index) -> tuple[Index, Index]:
     return item, np.arange(len(item)) - starts[item]
 
 
-_TABLE_LIMIT = 1 << 26  # keys below this are numbered by a table (64 MB of int32)
+_TABLE_LIMIT = 1 << 26  # keys below this may be numbered by a table (64 MB of int32)
+THREADED_MIN_DOFS = 20_000  # below, the columns' CG runs one after the other
 
 
 def _number(keys: Index, size: int) -> tuple[Index, Index]:
     """``np.unique(keys, return_inverse=True)`` for keys in [0, size): through a table of
-    ``size`` entries when it is small enough, in linear time (sorting the 12 M keys of the
-    3D gripper took 1.7 s)."""
-    if size > _TABLE_LIMIT:
+    ``size`` entries when that is small and the keys are dense in it, in linear time
+    (sorting the 12 M keys of the 3D gripper took 1.7 s; the 2D gripper's 1.5 M keys in
+    a range of 14 M sort faster than the table fills)."""
+    if size > min(_TABLE_LIMIT, 2 * len(keys)):
         unique, inverse = np.unique(keys, return_inverse=True)
         return unique, inverse.astype(np.int64)
     present = np.zeros(size, dtype=bool)
@@ -332,7 +335,10 @@ class MultigridFactor:
         starting from the columns of ``guess`` (zero when None)."""
         columns = [np.ascontiguousarray(rhs[:, c], dtype=np.float64) for c in range(rhs.shape[1])]
         starts = [None if guess is None else guess[:, c].copy() for c in range(len(columns))]
-        workers = min(len(columns), os.cpu_count() or 1)
+        # on a small grid the numpy calls are short and two threads mostly wait for the
+        # GIL: the 2D gripper (14 619 dofs) ran 15 % faster on one
+        threaded = self._system.shape[0] >= THREADED_MIN_DOFS
+        workers = min(len(columns), os.cpu_count() or 1) if threaded else 1
         if workers > 1:
             with ThreadPoolExecutor(workers) as pool:
                 results = list(pool.map(self._cg, columns, starts))

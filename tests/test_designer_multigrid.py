@@ -75,7 +75,9 @@ def test_held_dofs_stay_held_on_the_coarse_grid() -> None:
 
 
 @pytest.mark.parametrize("dim", [2, 3])
-def test_solves_to_its_tolerance_and_a_good_guess_needs_no_iteration(dim: int) -> None:
+def test_solves_to_its_tolerance_and_a_good_guess_needs_no_iteration(
+    dim: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
     model, data, rhs = _system(dim)
     pattern = model.assembler.pattern
     mg = Multigrid(pattern, lambda c: make_solver(c, "multifrontal"), coarse_dofs=200, rtol=1e-9)
@@ -90,7 +92,9 @@ def test_solves_to_its_tolerance_and_a_good_guess_needs_no_iteration(dim: int) -
     exact = make_solver(pattern, "multifrontal").factorise(data).solve(rhs)
     factor.solve(rhs, guess=exact)
     assert factor.iterations == (0, 0)
-    np.testing.assert_array_equal(factor.solve(rhs), u)  # deterministic, threads or not
+    np.testing.assert_array_equal(factor.solve(rhs), u)  # deterministic
+    monkeypatch.setattr(multigrid, "THREADED_MIN_DOFS", 0)  # a column per thread
+    np.testing.assert_array_equal(factor.solve(rhs), u)
 
 
 def test_not_converging_is_a_clear_error() -> None:
