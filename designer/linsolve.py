@@ -11,9 +11,12 @@ Backends, chosen by name:
 * ``"mgcg"``: conjugate gradients preconditioned by geometric multigrid on the grid
   (:mod:`multigrid`), iterative to a relative residual of 1e-4, each solve starting from the
   last one's solution;
-* ``"auto"``: ``"mgcg"`` for a 3D grid of at least ``MGCG_MIN_DOFS`` dofs, where a direct
-  factorisation's cost grows fastest, otherwise the first available direct backend in the
-  order above.
+* ``"direct"``: the first available direct backend in the order above, for results that
+  should not carry an iterative solve's tolerance (a design's figures of merit);
+* ``"auto"``: ``"mgcg"`` for a grid of at least ``MGCG_MIN_DOFS`` dofs, where it outruns a
+  factorisation per iteration (the 2D gripper's 14 619 dofs: 200 iterations in 3.9 s
+  against 6.8 s on ``"multifrontal"``; the 3D one's 27 830: 10 times faster), otherwise
+  ``"direct"``.
 
 cholespy's wheels bundle the reference BLAS, so its CHOLMOD runs slower than the
 multifrontal backend here.
@@ -41,7 +44,8 @@ except ImportError:  # pragma: no cover - depends on the environment
     cholespy = None
 
 BACKENDS = ("multifrontal", "cholmod", "scipy", "spsolve", "mgcg")
-MGCG_MIN_DOFS = 20_000
+SOLVER_NAMES = (*BACKENDS, "direct", "auto")  # every name make_solver takes
+MGCG_MIN_DOFS = 10_000
 P = ParamSpec("P")
 R = TypeVar("R")
 
@@ -99,11 +103,14 @@ def make_solver(pattern: LowerPattern, backend: str = "auto") -> Solver:
     """A solver for ``pattern`` using ``backend`` (see the module doc)."""
     available = available_backends(pattern)
     if backend == "auto":
-        grid = pattern.dof_grid
-        large_3d = grid is not None and grid.ndim == 4 and pattern.n >= MGCG_MIN_DOFS
-        backend = "mgcg" if large_3d else available[0]
+        large = "mgcg" in available and pattern.n >= MGCG_MIN_DOFS
+        backend = "mgcg" if large else "direct"
+    if backend == "direct":
+        backend = available[0]
     if backend not in BACKENDS:
-        raise ValueError(f"unknown linear-solver backend {backend!r}, expected one of {BACKENDS}")
+        raise ValueError(
+            f"unknown linear-solver backend {backend!r}, expected one of {SOLVER_NAMES}"
+        )
     if backend not in available:
         reason = "cholespy does not import" if backend == "cholmod" else "the matrix has no grid"
         raise ValueError(f"backend {backend!r} is not available: {reason}")

@@ -27,9 +27,13 @@ def oc_update(
     """
     lower, upper = np.maximum(x - move, 0.0), np.minimum(x + move, 1.0)
     ratio = gain / cost
+    # max(ε, ratio / λ)^η = max(ε^η, ratio^η λ^-η): the powers taken once, not per step
+    floor = x * _FLOOR**DAMPING
+    raised = x * np.maximum(ratio, 0.0) ** DAMPING
 
     def update(lam: float) -> NDArray[np.float64]:
-        return np.clip(x * np.maximum(_FLOOR, ratio / lam) ** DAMPING, lower, upper)
+        scaled: NDArray[np.float64] = np.maximum(floor, raised * lam**-DAMPING)
+        return np.clip(scaled, lower, upper)
 
     # λ = scale ε raises the largest-gain variables by the move limit, λ = scale / ε lowers
     # all by it: bisect geometrically in between, to 1e-10 relative.

@@ -42,7 +42,7 @@ def performance(
     element_size: float,
     youngs_modulus: float,
     thickness: float | None = None,
-    solver: str = "auto",
+    solver: str = "direct",
 ) -> Performance:
     """Input/output forces and displacements at input displacement ``u_in`` [m] and the
     output stiffness; ``thickness`` [m] is required in 2D and refused in 3D.

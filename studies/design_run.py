@@ -22,7 +22,7 @@ from trusstouch.designer.export import (
     write_record,
     write_stl,
 )
-from trusstouch.designer.linsolve import BACKENDS
+from trusstouch.designer.linsolve import SOLVER_NAMES
 from trusstouch.designer.optimise import Checkpoint, Design, optimise
 from trusstouch.designer.problem import DesignProblem, ProblemError
 from trusstouch.designer.state import IterationRecord
@@ -93,8 +93,8 @@ class DesignRequest:
         if compare and not problem.stiff:
             raise ProblemError("compare_without_stiff: the problem has no stiffer regions")
         solver = d.get("solver", "auto")
-        if solver not in ("auto", *BACKENDS):
-            raise ProblemError(f"solver: {solver!r} is not one of {['auto', *BACKENDS]}")
+        if solver not in SOLVER_NAMES:
+            raise ProblemError(f"solver: {solver!r} is not one of {list(SOLVER_NAMES)}")
         return cls(design_id, problem, fabrication, compare, solver)
 
 

@@ -109,14 +109,20 @@ def test_not_converging_is_a_clear_error() -> None:
         mg.factorise(data).solve(rhs)
 
 
-def test_auto_chooses_multigrid_for_large_3d_grids(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_auto_chooses_multigrid_for_large_grids(monkeypatch: pytest.MonkeyPatch) -> None:
     pattern_3d = MechanismModel(gripper_finger(12, 6, dim=3, nelz=4), "scipy").assembler.pattern
     pattern_2d = MechanismModel(gripper_finger(40, 20), "scipy").assembler.pattern
-    monkeypatch.setattr(linsolve, "MGCG_MIN_DOFS", min(pattern_3d.n, pattern_2d.n))
-    assert make_solver(pattern_3d).backend == "mgcg"
-    assert make_solver(pattern_2d).backend == "multifrontal"
-    monkeypatch.setattr(linsolve, "MGCG_MIN_DOFS", pattern_3d.n + 1)
+    assert pattern_3d.n < pattern_2d.n
+    monkeypatch.setattr(linsolve, "MGCG_MIN_DOFS", pattern_2d.n)
+    assert make_solver(pattern_2d).backend == "mgcg"
     assert make_solver(pattern_3d).backend == "multifrontal"
+    monkeypatch.setattr(linsolve, "MGCG_MIN_DOFS", pattern_3d.n)
+    assert make_solver(pattern_3d).backend == "mgcg"
+    assert make_solver(pattern_3d, "direct").backend == "multifrontal"  # never iterative
+    gridless = LowerPattern(pattern_2d.n, pattern_2d.indptr, pattern_2d.indices)
+    assert make_solver(gridless).backend == ("cholmod" if linsolve.cholespy else "scipy")
+    with pytest.raises(ValueError, match="'direct', 'auto'"):
+        make_solver(pattern_2d, "lu")
 
 
 def test_a_3d_design_on_multigrid_matches_the_direct_one_and_resumes_exactly(
