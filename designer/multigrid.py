@@ -81,11 +81,12 @@ def coarsen(dof_grid: Index) -> tuple[sp.csr_matrix, Index] | None:
     return prolong, numbered.reshape(coarse_grid.shape)
 
 
-def _expand(counts: Index) -> tuple[Index, Index]:
-    """For items with ``counts[i]`` children each: every child's item and its rank."""
-    item = np.repeat(np.arange(len(counts)), counts)
-    starts = np.cumsum(counts) - counts
-    return item, np.arange(len(item)) - starts[item]
+def _expand(counts: NDArray[np.int32]) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
+    """For items with ``counts[i]`` children each: every child's item and its rank (int32:
+    the 3D gripper's Galerkin product expands to 20 M pairs, and its setup is memory-bound)."""
+    item = np.repeat(np.arange(len(counts), dtype=np.int32), counts)
+    starts = np.cumsum(counts, dtype=np.int32) - counts
+    return item, np.arange(len(item), dtype=np.int32) - starts[item]
 
 
 _TABLE_LIMIT = 1 << 26  # keys below this may be numbered by a table (64 MB of int32)
@@ -111,9 +112,9 @@ def galerkin(
 ) -> tuple[sp.csr_matrix, LowerPattern]:
     """The map G with coarse data = G @ fine data for Pᵀ A P, both matrices as the CSC data
     of their lower triangle, and the coarse pattern."""
-    cols = np.repeat(np.arange(pattern.n), np.diff(pattern.indptr))
-    rows = pattern.indices.astype(np.int64)
-    counts = np.diff(prolong.indptr)
+    cols = np.repeat(np.arange(pattern.n, dtype=np.int32), np.diff(pattern.indptr))
+    rows = pattern.indices
+    counts = np.diff(prolong.indptr).astype(np.int32)
     # every (coarse parent k of row i) x (coarse parent l of column j) of each fine entry
     entry, rank = _expand(counts[rows])
     k_pos = prolong.indptr[rows[entry]] + rank
@@ -129,7 +130,7 @@ def galerkin(
     weight = np.where(~diagonal & (pk == pl), 2.0 * weight, weight)[keep]
     source, pk, pl = source[keep], pk[keep], pl[keep]
     n = int(prolong.shape[1])
-    keys, slot = _number(np.minimum(pk, pl) * n + np.maximum(pk, pl), n * n)
+    keys, slot = _number(np.minimum(pk, pl).astype(np.int64) * n + np.maximum(pk, pl), n * n)
     column_counts = np.bincount(keys // n, minlength=n)
     coarse = LowerPattern(
         n,
@@ -141,14 +142,41 @@ def galerkin(
     return g, coarse
 
 
+class _Symmetric:
+    """A symmetric matrix kept as its lower triangle L (CSC, diagonal first in each
+    column): A x = L x + Lᵀ x - D x costs what the full matrix's CSR product does, and the
+    data needs no mirroring per matrix (a 2 M-entry gather in 3D)."""
+
+    def __init__(self, pattern: LowerPattern, data: NDArray[np.floating]) -> None:
+        shape = (pattern.n, pattern.n)
+        self._lower = sp.csc_matrix((data, pattern.indices, pattern.indptr), shape=shape)
+        self._upper = self._lower.T
+        self.diagonal = data[pattern.indptr[:-1]]
+
+    @property
+    def n(self) -> int:
+        return len(self.diagonal)
+
+    def __matmul__(self, x: NDArray[np.floating]) -> NDArray[np.floating]:
+        y: NDArray[np.floating] = self._lower @ x
+        y += self._upper @ x
+        y -= self.diagonal * x
+        return y
+
+    def absolute_row_sums(self) -> NDArray[np.floating]:
+        """Σ_j |a_ij| for every row i."""
+        lower = abs(self._lower)
+        ones = np.ones(self.n, dtype=self.diagonal.dtype)
+        sums: NDArray[np.floating] = lower @ ones + lower.T @ ones - abs(self.diagonal)
+        return sums
+
+
 @dataclass(frozen=True)
 class _Level:
     """One level's pattern, the map of its data to the next coarser level's, and the
     prolongation from that level (None on the coarsest)."""
 
     pattern: LowerPattern
-    mirror: tuple[NDArray[np.int32], NDArray[np.int32], NDArray[np.int64]]
-    diagonal: Index  # positions of the diagonal in the CSC data
     restrict: sp.csr_matrix | None
     prolong: sp.csr_matrix | None
 
@@ -189,8 +217,6 @@ class Multigrid:
             levels.append(
                 _Level(
                     current,
-                    current.mirrored(),
-                    current.indptr[:-1].astype(np.int64),
                     restrict,
                     None if prolong is None else prolong.astype(np.float32),
                 )
@@ -204,17 +230,13 @@ class Multigrid:
 
     def factorise(self, data: NDArray[np.float64]) -> MultigridFactor:
         """The preconditioner's levels for the matrix with lower-triangle CSC data ``data``."""
-        matrices: list[sp.csr_matrix] = []
+        matrices: list[_Symmetric] = []
         smoothers: list[_Chebyshev] = []
-        indptr, indices, source = self._levels[0].mirror
-        n = self._levels[0].pattern.n
-        system = sp.csr_matrix((data[source], indices, indptr), shape=(n, n))
+        system = _Symmetric(self._levels[0].pattern, data)
         for level in self._levels[:-1]:  # the coarsest is factorised, not smoothed
-            indptr, indices, source = level.mirror
-            n = level.pattern.n
-            matrix = sp.csr_matrix((data[source].astype(np.float32), indices, indptr), shape=(n, n))
+            matrix = _Symmetric(level.pattern, data.astype(np.float32))
             matrices.append(matrix)
-            smoothers.append(_Chebyshev.fit(matrix, data[level.diagonal], self))
+            smoothers.append(_Chebyshev.fit(matrix, self))
             assert level.restrict is not None
             data = level.restrict @ data
         coarse = self._coarse.factorise(data)
@@ -233,17 +255,15 @@ class _Chebyshev:
     degree: int
 
     @classmethod
-    def fit(
-        cls, matrix: sp.csr_matrix, diagonal: NDArray[np.float64], setup: Multigrid
-    ) -> _Chebyshev:
+    def fit(cls, matrix: _Symmetric, setup: Multigrid) -> _Chebyshev:
         """The upper bound is Gershgorin's for D⁻¹A's eigenvalues: never below the largest,
         which keeps the smoother stable whatever the densities."""
-        inverse = (1.0 / diagonal).astype(np.float32)
-        upper = float((inverse * (abs(matrix) @ np.ones(matrix.shape[0], np.float32))).max())
+        inverse = (1.0 / matrix.diagonal).astype(np.float32)
+        upper = float((inverse * matrix.absolute_row_sums()).max())
         return cls(inverse, setup.smoothing_ratio * upper, upper, setup.degree)
 
     def smooth(
-        self, a: sp.csr_matrix, b: NDArray[np.float32], x: NDArray[np.float32] | None
+        self, a: _Symmetric, b: NDArray[np.float32], x: NDArray[np.float32] | None
     ) -> NDArray[np.float32]:
         """``x`` (zero when None) improved by the polynomial's ``degree`` steps (Saad,
         Iterative Methods, algorithm 12.1)."""
@@ -273,8 +293,8 @@ class MultigridFactor:
     def __init__(
         self,
         setup: Multigrid,
-        system: sp.csr_matrix,
-        matrices: list[sp.csr_matrix],
+        system: _Symmetric,
+        matrices: list[_Symmetric],
         smoothers: list[_Chebyshev],
         prolongs: list[sp.csr_matrix | None],
         coarse: Factor,
@@ -337,7 +357,7 @@ class MultigridFactor:
         starts = [None if guess is None else guess[:, c].copy() for c in range(len(columns))]
         # on a small grid the numpy calls are short and two threads mostly wait for the
         # GIL: the 2D gripper (14 619 dofs) ran 15 % faster on one
-        threaded = self._system.shape[0] >= THREADED_MIN_DOFS
+        threaded = self._system.n >= THREADED_MIN_DOFS
         workers = min(len(columns), os.cpu_count() or 1) if threaded else 1
         if workers > 1:
             with ThreadPoolExecutor(workers) as pool:
