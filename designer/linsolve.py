@@ -99,14 +99,20 @@ def available_backends(pattern: LowerPattern) -> tuple[str, ...]:
     return tuple(b for b in BACKENDS if b not in missing)
 
 
-def make_solver(pattern: LowerPattern, backend: str = "auto") -> Solver:
-    """A solver for ``pattern`` using ``backend`` (see the module doc)."""
+def resolve_backend(pattern: LowerPattern, backend: str) -> str:
+    """The backend that ``"auto"`` or ``"direct"`` stands for on ``pattern`` (any other name
+    as it is)."""
     available = available_backends(pattern)
     if backend == "auto":
         large = "mgcg" in available and pattern.n >= MGCG_MIN_DOFS
         backend = "mgcg" if large else "direct"
-    if backend == "direct":
-        backend = available[0]
+    return available[0] if backend == "direct" else backend
+
+
+def make_solver(pattern: LowerPattern, backend: str = "auto") -> Solver:
+    """A solver for ``pattern`` using ``backend`` (see the module doc)."""
+    available = available_backends(pattern)
+    backend = resolve_backend(pattern, backend)
     if backend not in BACKENDS:
         raise ValueError(
             f"unknown linear-solver backend {backend!r}, expected one of {SOLVER_NAMES}"

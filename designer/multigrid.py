@@ -89,15 +89,15 @@ def _expand(counts: NDArray[np.int32]) -> tuple[NDArray[np.int32], NDArray[np.in
     return item, np.arange(len(item), dtype=np.int32) - starts[item]
 
 
-_TABLE_LIMIT = 1 << 26  # keys below this may be numbered by a table (64 MB of int32)
+_TABLE_LIMIT = 1 << 26  # the largest key range numbered by a table
 THREADED_MIN_DOFS = 20_000  # below, the columns' CG runs one after the other
 
 
 def _number(keys: Index, size: int) -> tuple[Index, Index]:
     """``np.unique(keys, return_inverse=True)`` for keys in [0, size): through a table of
-    ``size`` entries when that is small and the keys are dense in it, in linear time
-    (sorting the 12 M keys of the 3D gripper took 1.7 s; the 2D gripper's 1.5 M keys in
-    a range of 14 M sort faster than the table fills)."""
+    ``size`` entries when the keys are dense in it, in linear time and in no more memory
+    than the keys take (sorting the 3D gripper's 10 M keys took 1.7 s; the 2D gripper's
+    1.5 M keys in a range of 14 M sort faster than the table fills)."""
     if size > min(_TABLE_LIMIT, 2 * len(keys)):
         unique, inverse = np.unique(keys, return_inverse=True)
         return unique, inverse.astype(np.int64)

@@ -114,6 +114,7 @@ def test_auto_chooses_multigrid_for_large_grids(monkeypatch: pytest.MonkeyPatch)
     pattern_2d = MechanismModel(gripper_finger(40, 20), "scipy").assembler.pattern
     assert pattern_3d.n < pattern_2d.n
     monkeypatch.setattr(linsolve, "MGCG_MIN_DOFS", pattern_2d.n)
+    assert linsolve.resolve_backend(pattern_2d, "auto") == "mgcg"
     assert make_solver(pattern_2d).backend == "mgcg"
     assert make_solver(pattern_3d).backend == "multifrontal"
     monkeypatch.setattr(linsolve, "MGCG_MIN_DOFS", pattern_3d.n)
