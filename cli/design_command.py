@@ -9,6 +9,7 @@ from typing import Any
 
 from tqdm import tqdm
 
+from trusstouch.designer.linsolve import SOLVER_NAMES
 from trusstouch.designer.state import IterationRecord
 from trusstouch.studies.design_run import CASES, DesignRequest, run_design
 
@@ -35,7 +36,7 @@ def add_design_parser(sub: Any) -> None:
     p.add_argument(
         "--compare-stiff", action="store_true", help="also design it without stiffer regions"
     )
-    p.add_argument("--solver", default="auto", help="linear-solver backend")
+    p.add_argument("--solver", choices=SOLVER_NAMES, default="auto", help="linear solver")
     p.add_argument("--out", type=Path, required=True, help="folder; the design goes in OUT/ID")
     p.add_argument("--resume", action="store_true", help="continue from OUT/ID/checkpoint.npz")
 

@@ -64,9 +64,10 @@ def test_design_collect_train_end_to_end(
 
 
 def test_a_3d_design_renders_and_exports(tmp_path: Path) -> None:
-    args = ["design", "--out", str(tmp_path), "--id", "cube", "--dim", "3"]
+    args = ["design", "--out", str(tmp_path), "--id", "cube", "--dim", "3", "--solver", "direct"]
     assert main([*args, "--nelx", "12", "--nely", "6", "--nelz", "4", "--max-iter", "8"]) == 0
     out = tmp_path / "cube"
+    assert json.loads((out / "design.json").read_text())["run"]["backend"] == "multifrontal"
     assert _png(out / "density.png")
     assert stl_mesh.Mesh.from_file(str(out / "design.stl")).vectors.shape[0] > 100
     assert load_gripper(out / "gripper.yaml").fingers.width == pytest.approx(4 * 100 / 12, abs=1e-3)
