@@ -48,6 +48,7 @@ bench: env
 	$(BIN)/python bench/bench_zenoh.py
 	$(BIN)/python bench/bench_climb.py
 	$(BIN)/python bench/bench_designer.py
+	$(BIN)/python bench/bench_tolerance.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info $(DEMO_DIR)

@@ -9,8 +9,8 @@ Backends, chosen by name:
 * ``"spsolve"``: reference mode, ``scipy.sparse.linalg.spsolve`` on the full matrix once per
   right-hand side (no factorisation kept);
 * ``"mgcg"``: conjugate gradients preconditioned by geometric multigrid on the grid
-  (:mod:`multigrid`), iterative to a relative residual of 1e-4, each solve starting from the
-  last one's solution;
+  (:mod:`multigrid`), iterative to a relative residual of ``MGCG_RTOL`` (1e-4), each solve
+  starting from the last one's solution;
 * ``"direct"``: the first available direct backend in the order above, for results that
   should not carry an iterative solve's tolerance (a design's figures of merit);
 * ``"auto"``: ``"mgcg"`` for a grid of at least ``MGCG_MIN_DOFS`` dofs, where it outruns a
@@ -46,6 +46,7 @@ except ImportError:  # pragma: no cover - depends on the environment
 BACKENDS = ("multifrontal", "cholmod", "scipy", "spsolve", "mgcg")
 SOLVER_NAMES = (*BACKENDS, "direct", "auto")  # every name make_solver takes
 MGCG_MIN_DOFS = 10_000
+MGCG_RTOL = 1e-4  # mgcg's relative residual (bench/bench_tolerance.py measures its effect)
 P = ParamSpec("P")
 R = TypeVar("R")
 
@@ -124,7 +125,8 @@ def make_solver(pattern: LowerPattern, backend: str = "auto") -> Solver:
         assert pattern.dof_grid is not None
         return Multifrontal(pattern, pattern.dof_grid, LEAF_NODES)
     if backend == "mgcg":
-        return Multigrid(pattern, lambda coarse: make_solver(coarse, "multifrontal"))
+        coarse_solver = functools.partial(make_solver, backend="multifrontal")
+        return Multigrid(pattern, coarse_solver, rtol=MGCG_RTOL)
     if backend == "cholmod":
         return _Cholmod(pattern)
     return _SciPy(pattern, factorise=backend == "scipy")
