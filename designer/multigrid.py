@@ -10,10 +10,10 @@ directly; the columns of a solve are independent CG runs, on a pool of threads f
 grid (numpy's and scipy's kernels release the GIL), so state and adjoint share the two
 cores.
 
-The solve is iterative: its relative residual is at most ``rtol``, not exact. The default,
-1e-4, is what the design loop needs: on the 3D gripper's 200 iterations it ended on the
-design of 1e-6 in all but 0.04 % of the elements (solid or void at 0.5) and on its u_out
-to 7e-5, with 35 % fewer CG iterations.
+The solve is iterative: its relative residual is at most ``rtol``, not exact. The design
+loop's, 1e-4, ended the 3D gripper's 200 iterations on the design of 1e-6 in all but 0.06 %
+of the elements (solid or void at 0.5) and on its u_out to 1e-4, with 35 % fewer CG
+iterations (``bench/bench_tolerance.py``).
 """
 
 from __future__ import annotations
