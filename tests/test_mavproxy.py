@@ -10,7 +10,7 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 import pytest
 from pymavlink import mavutil
@@ -48,7 +48,24 @@ class Lines:
         raise AssertionError(f"no {text!r} within {timeout_s} s; saw:\n" + "\n".join(self.seen))
 
 
+MEMBERS = ["h1.0", "d0.0a", "d1.0b", "h2.0"]  # the mission's members, in the order it grasps them
+
+
+def _recognitions(tlog: Path) -> list[Any]:
+    """The ``TRUSSTOUCH_RECOGNITION`` messages in a telemetry log, so far."""
+    if not tlog.exists():
+        return []
+    load()
+    log = mavutil.mavlink_connection(str(tlog), dialect="trusstouch")
+    found = []
+    while (m := log.recv_match(type="TRUSSTOUCH_RECOGNITION")) is not None:
+        found.append(m)
+    log.close()
+    return found
+
+
 def test_mavproxy_watches_and_commands_the_robot(small_model: TactileModel, tmp_path: Path) -> None:
+    tlog = tmp_path / "mav.tlog"
     model = small_model.save(tmp_path / "small.model")
     port = _port()
     robot = subprocess.Popen(
@@ -86,6 +103,10 @@ def test_mavproxy_watches_and_commands_the_robot(small_model: TactileModel, tmp_
         out.wait_for("MISSION_START: IN_PROGRESS", 10)
         out.wait_for("mission complete", 120)
         out.wait_for("MISSION_START: ACCEPTED", 10)
+        # MAVProxy's log writer drops what it has not written when it stops: let it catch up.
+        deadline = time.monotonic() + 10
+        while len(_recognitions(tlog)) < len(MEMBERS) and time.monotonic() < deadline:
+            time.sleep(0.1)
         gcs.stdin.write("exit\n")
         gcs.stdin.close()  # MAVProxy's prompt thread ends at the end of its input
         gcs.wait(timeout=30)
@@ -101,10 +122,6 @@ def test_mavproxy_watches_and_commands_the_robot(small_model: TactileModel, tmp_
     assert any("denied: gripper 0 holds the robot" in line for line in out.seen)
     assert sum(" grasps" in line and line.startswith("AP: ") for line in out.seen) == 4
     # MAVProxy's telemetry log holds the dialect's recognitions, decoded.
-    load()
-    tlog = mavutil.mavlink_connection(str(tmp_path / "mav.tlog"), dialect="trusstouch")
-    recs = []
-    while (m := tlog.recv_match(type="TRUSSTOUCH_RECOGNITION")) is not None:
-        recs.append(m)
-    assert [r.truss_member for r in recs] == ["h1.0", "d0.0a", "d1.0b", "h2.0"]
+    recs = _recognitions(tlog)
+    assert [r.truss_member for r in recs] == MEMBERS
     assert all(r.confidence >= 0.99 for r in recs)
