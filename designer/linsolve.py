@@ -47,6 +47,7 @@ BACKENDS = ("multifrontal", "cholmod", "scipy", "spsolve", "mgcg")
 SOLVER_NAMES = (*BACKENDS, "direct", "auto")  # every name make_solver takes
 MGCG_MIN_DOFS = 10_000
 MGCG_RTOL = 1e-4  # mgcg's relative residual (bench/bench_tolerance.py measures its effect)
+MGCG_COARSE_DOFS = 6000  # mgcg coarsens while a level has more dofs
 P = ParamSpec("P")
 R = TypeVar("R")
 
@@ -87,8 +88,12 @@ class Solver(Protocol):
 
     backend: str
 
-    def factorise(self, data: NDArray[np.float64]) -> Factor:
-        """Factor of the matrix whose lower-triangle CSC data is ``data``."""
+    def factorise(
+        self, data: NDArray[np.float64], previous: NDArray[np.float64] | None = None
+    ) -> Factor:
+        """Factor of the matrix whose lower-triangle CSC data is ``data``; ``previous``, the
+        last matrix of a slowly changing sequence, may seed an iterative backend's
+        preconditioner (a direct one ignores it)."""
         ...
 
 
@@ -126,7 +131,7 @@ def make_solver(pattern: LowerPattern, backend: str = "auto") -> Solver:
         return Multifrontal(pattern, pattern.dof_grid, LEAF_NODES)
     if backend == "mgcg":
         coarse_solver = functools.partial(make_solver, backend="multifrontal")
-        return Multigrid(pattern, coarse_solver, rtol=MGCG_RTOL)
+        return Multigrid(pattern, coarse_solver, coarse_dofs=MGCG_COARSE_DOFS, rtol=MGCG_RTOL)
     if backend == "cholmod":
         return _Cholmod(pattern)
     return _SciPy(pattern, factorise=backend == "scipy")
@@ -151,7 +156,9 @@ class _Cholmod:
     def __init__(self, pattern: LowerPattern) -> None:
         self._pattern = pattern
 
-    def factorise(self, data: NDArray[np.float64]) -> Factor:
+    def factorise(
+        self, data: NDArray[np.float64], previous: NDArray[np.float64] | None = None
+    ) -> Factor:
         p = self._pattern
         solver = cholespy.CholeskySolverD(
             p.n, p.indptr, p.indices, np.ascontiguousarray(data), cholespy.MatrixType.CSC
@@ -194,7 +201,9 @@ class _SciPy:
         self._n = pattern.n
         self._factor = _SuperLUFactor if factorise else _SpsolveFactor
 
-    def factorise(self, data: NDArray[np.float64]) -> Factor:
+    def factorise(
+        self, data: NDArray[np.float64], previous: NDArray[np.float64] | None = None
+    ) -> Factor:
         matrix = sp.csc_matrix(
             (data[self._source], self._indices, self._indptr), shape=(self._n, self._n)
         )

@@ -58,6 +58,7 @@ class MechanismModel:
         self.output = self._port(p.output_port, "output_port")
         #: Reduced load vector of the input force.
         self.load = p.input_port.force * self.input.selector
+        self._last: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
 
     @staticmethod
     def _held(p: DesignProblem, grid: Grid) -> NDArray[np.bool_]:
@@ -95,15 +96,28 @@ class MechanismModel:
         """CSC data of the structure's reduced stiffness matrix, without port springs."""
         return self.assembler.assemble(self.moduli(xphys))
 
+    def system(self, xphys: NDArray[np.float64]) -> NDArray[np.float64]:
+        """CSC data of the analysed matrix: the structure with both port springs (the last
+        one is remembered, for the next evaluation's ``previous``)."""
+        if self._last is not None and np.array_equal(self._last[0], xphys):
+            return self._last[1]
+        data = self.structure(xphys) + self.input.spring + self.output.spring
+        self._last = (xphys.copy(), data)
+        return data
+
     def evaluate(
-        self, xphys: NDArray[np.float64], guess: NDArray[np.float64] | None = None
+        self,
+        xphys: NDArray[np.float64],
+        guess: NDArray[np.float64] | None = None,
+        previous: NDArray[np.float64] | None = None,
     ) -> Evaluation:
         """Output displacement and its adjoint gradient: with K λ = L (K symmetric, one
         factorisation for both solves), ∂u_out/∂x̃_e = -λ_eᵀ (∂K_e/∂x̃_e) u_e. ``guess``
-        (a previous evaluation's ``solution``) starts an iterative solver."""
+        (a previous evaluation's ``solution``) starts an iterative solver, and
+        ``previous`` (that evaluation's densities) may seed its preconditioner."""
         p = self.problem
-        data = self.structure(xphys) + self.input.spring + self.output.spring
-        solution = self.solver.factorise(data).solve(
+        prior = None if previous is None else self.system(previous)
+        solution = self.solver.factorise(self.system(xphys), prior).solve(
             np.column_stack((self.load, self.output.selector)), guess
         )
         u = self.assembler.expand(solution[:, 0])

@@ -221,8 +221,11 @@ class Multifrontal:
         ]
         self._busy = threading.Lock()
 
-    def factorise(self, data: NDArray[np.float64]) -> MultifrontalFactor:
-        """Factor of the matrix with lower-triangle CSC data ``data``."""
+    def factorise(
+        self, data: NDArray[np.float64], previous: NDArray[np.float64] | None = None
+    ) -> MultifrontalFactor:
+        """Factor of the matrix with lower-triangle CSC data ``data`` (``previous`` is not
+        needed: the factor is exact)."""
         with self._busy:
             return self._factorise(data)
 

@@ -10,6 +10,17 @@ directly; the columns of a solve are independent CG runs, on a pool of threads f
 grid (numpy's and scipy's kernels release the GIL), so state and adjoint share the two
 cores.
 
+On a grid whose solves are threaded (``THREADED_MIN_DOFS``), a factorisation given the
+``previous`` matrix of a sequence (the design loop's last one) builds its coarse levels from
+that matrix, not from its own, and builds its own's ahead of time: while a solve runs, on
+the core that its first finished column leaves idle, for the next factorisation to take.
+That takes the Galerkin product and the coarsest factorisation (a quarter of the 3D
+gripper's iteration) off the loop's path. Any symmetric positive-definite coarse matrix
+keeps the V-cycle a symmetric positive-definite preconditioner, so CG converges to the same
+tolerance; a coarse matrix one design update old cost the 3D gripper 5 % more CG
+iterations. The rule depends on the grid's size alone, so results do not depend on the
+machine's cores.
+
 The solve is iterative: its relative residual is at most ``rtol``, not exact. The design
 loop's, 1e-4, ended the 3D gripper's 200 iterations on the design of 1e-6 in all but 0.06 %
 of the elements (solid or void at 0.5) and on its u_out to 1e-4, with 35 % fewer CG
@@ -19,6 +30,7 @@ iterations (``bench/bench_tolerance.py``).
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -172,6 +184,40 @@ class _Symmetric:
 
 
 @dataclass(frozen=True)
+class _Coarse:
+    """The levels below the finest, from one fine matrix: their matrices and smoothers
+    (all but the coarsest) and the coarsest level's direct factor."""
+
+    matrices: list[_Symmetric]
+    smoothers: list[_Chebyshev]
+    factor: Factor
+
+
+class _Ahead:
+    """The coarse levels of one fine matrix, built once by whichever thread first asks:
+    a solve's idle worker ahead of time, or the factorisation that needs them."""
+
+    def __init__(
+        self, data: NDArray[np.float64], build: Callable[[NDArray[np.float64]], _Coarse]
+    ) -> None:
+        self.data, self._build = data, build
+        self._lock = threading.Lock()
+        self._built: _Coarse | None = None
+
+    def holds(self, data: NDArray[np.float64]) -> bool:
+        """Whether these are the coarse levels of the matrix with data ``data``."""
+        return data is self.data or (
+            data.shape == self.data.shape and bool(np.array_equal(data, self.data))
+        )
+
+    def result(self) -> _Coarse:
+        with self._lock:
+            if self._built is None:
+                self._built = self._build(self.data)
+            return self._built
+
+
+@dataclass(frozen=True)
 class _Level:
     """One level's pattern, the map of its data to the next coarser level's, and the
     prolongation from that level (None on the coarsest)."""
@@ -227,21 +273,47 @@ class Multigrid:
         self._levels = levels
         self._coarse = coarse_solver(current)
         self.sizes = tuple(level.pattern.n for level in levels)
+        #: Whether a factorisation given the previous matrix builds its coarse levels from it
+        #: (see the module doc).
+        self.lags = len(levels) > 1 and pattern.n >= THREADED_MIN_DOFS
+        self._ahead: _Ahead | None = None
 
-    def factorise(self, data: NDArray[np.float64]) -> MultigridFactor:
-        """The preconditioner's levels for the matrix with lower-triangle CSC data ``data``."""
+    def factorise(
+        self, data: NDArray[np.float64], previous: NDArray[np.float64] | None = None
+    ) -> MultigridFactor:
+        """The preconditioner's levels for the matrix with lower-triangle CSC data ``data``;
+        the coarse ones from ``previous``, the last factorised matrix's data, when given on
+        a grid that :attr:`lags`. ``data`` is kept, not copied, until the next call."""
+        system = _Symmetric(self._levels[0].pattern, data)
+        if len(self._levels) == 1:
+            return MultigridFactor(self, system, [], [], [], self._coarse.factorise(data), None)
+        source = previous if previous is not None and self.lags else data
+        ahead = self._ahead if self._ahead is not None and self._ahead.holds(source) else None
+        coarse = (ahead or _Ahead(source, self._coarse_levels)).result()
+        self._ahead = _Ahead(data, self._coarse_levels) if self.lags else None
+        fine = _Symmetric(self._levels[0].pattern, data.astype(np.float32))
+        return MultigridFactor(
+            self,
+            system,
+            [fine, *coarse.matrices],
+            [_Chebyshev.fit(fine, self), *coarse.smoothers],
+            [level.prolong for level in self._levels[:-1]],
+            coarse.factor,
+            self._ahead,
+        )
+
+    def _coarse_levels(self, data: NDArray[np.float64]) -> _Coarse:
         matrices: list[_Symmetric] = []
         smoothers: list[_Chebyshev] = []
-        system = _Symmetric(self._levels[0].pattern, data)
-        for level in self._levels[:-1]:  # the coarsest is factorised, not smoothed
-            matrix = _Symmetric(level.pattern, data.astype(np.float32))
-            matrices.append(matrix)
-            smoothers.append(_Chebyshev.fit(matrix, self))
+        for level, coarser in zip(self._levels[:-1], self._levels[1:-1], strict=False):
             assert level.restrict is not None
             data = level.restrict @ data
-        coarse = self._coarse.factorise(data)
-        prolongs = [level.prolong for level in self._levels[:-1]]
-        return MultigridFactor(self, system, matrices, smoothers, prolongs, coarse)
+            matrix = _Symmetric(coarser.pattern, data.astype(np.float32))
+            matrices.append(matrix)
+            smoothers.append(_Chebyshev.fit(matrix, self))
+        restrict = self._levels[-2].restrict
+        assert restrict is not None
+        return _Coarse(matrices, smoothers, self._coarse.factorise(restrict @ data))
 
 
 @dataclass(frozen=True)
@@ -298,10 +370,14 @@ class MultigridFactor:
         smoothers: list[_Chebyshev],
         prolongs: list[sp.csr_matrix | None],
         coarse: Factor,
+        ahead: _Ahead | None,
     ) -> None:
+        """``ahead``: the next factorisation's coarse levels, which a threaded solve's
+        first finished worker builds."""
         self._setup, self._system = setup, system
         self._matrices, self._smoothers = matrices, smoothers
         self._prolongs, self._coarse = prolongs, coarse
+        self._ahead = ahead
         #: CG iterations of each column of the last solve.
         self.iterations: tuple[int, ...] = ()
 
@@ -348,6 +424,14 @@ class MultigridFactor:
             f" iterations (it is at {residual:.2e}): the matrix may be near-singular"
         )
 
+    def _cg_then_ahead(
+        self, b: NDArray[np.float64], x0: NDArray[np.float64] | None
+    ) -> tuple[NDArray[np.float64], int]:
+        result = self._cg(b, x0)
+        if self._ahead is not None:
+            self._ahead.result()  # the first worker done builds them, the other waits
+        return result
+
     def solve(
         self, rhs: NDArray[np.float64], guess: NDArray[np.float64] | None = None
     ) -> NDArray[np.float64]:
@@ -361,7 +445,7 @@ class MultigridFactor:
         workers = min(len(columns), os.cpu_count() or 1) if threaded else 1
         if workers > 1:
             with ThreadPoolExecutor(workers) as pool:
-                results = list(pool.map(self._cg, columns, starts))
+                results = list(pool.map(self._cg_then_ahead, columns, starts))
         else:
             results = [self._cg(c, g) for c, g in zip(columns, starts, strict=True)]
         self.iterations = tuple(it for _, it in results)

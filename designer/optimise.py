@@ -88,7 +88,7 @@ def optimise(
             cancelled = True
             break
         xphys = dfilter.physical(state.x)
-        evaluation = model.evaluate(xphys, state.guess)
+        evaluation = model.evaluate(xphys, state.guess, state.previous)
         gain = dfilter.chain(evaluation.gradient)
         mma, scale = state.mma, state.objective_scale
         if mma is None:
@@ -114,7 +114,13 @@ def optimise(
             elapsed0 + time.perf_counter() - started,
         )
         state = LoopState(
-            record.iteration, x_new, mma, (*state.history, record), scale, evaluation.solution
+            record.iteration,
+            x_new,
+            mma,
+            (*state.history, record),
+            scale,
+            evaluation.solution,
+            xphys,
         )
         if on_iteration is not None:
             on_iteration(record)

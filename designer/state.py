@@ -34,7 +34,9 @@ class IterationRecord:
 class LoopState:
     """Everything the next iteration depends on; ``objective_scale`` normalises MMA's
     objective (fixed at its first iteration, 0 before); ``guess`` is the last state and
-    adjoint solution, where an iterative solver starts (None before the first)."""
+    adjoint solution, where an iterative solver starts, and ``previous`` the physical
+    densities they were solved at, which may seed its preconditioner (both None before the
+    first)."""
 
     iteration: int
     x: NDArray[np.float64]
@@ -42,6 +44,7 @@ class LoopState:
     history: tuple[IterationRecord, ...]
     objective_scale: float
     guess: NDArray[np.float64] | None = None
+    previous: NDArray[np.float64] | None = None
 
 
 def _fingerprint(problem: DesignProblem) -> str:
@@ -59,8 +62,9 @@ def save_state(path: Path, state: LoopState, problem: DesignProblem) -> None:
         ),
         "objective_scale": np.array(state.objective_scale),
     }
-    if state.guess is not None:
-        arrays["guess"] = state.guess
+    for name in ("guess", "previous"):
+        if (value := getattr(state, name)) is not None:
+            arrays[name] = value
     if state.mma is not None:
         arrays |= {
             f"mma_{f.name}": np.asarray(getattr(state.mma, f.name)) for f in fields(MMAState)
@@ -89,12 +93,12 @@ def load_state(path: Path, problem: DesignProblem) -> LoopState:
         history = tuple(
             IterationRecord(int(row[0]), *map(float, row[1:])) for row in data["history"]
         )
-        guess = data.get("guess")
         return LoopState(
             int(data["iteration"]),
             data["x"],
             mma,
             history,
             float(data["objective_scale"]),
-            guess,
+            data.get("guess"),
+            data.get("previous"),
         )

@@ -1,8 +1,10 @@
-"""The multigrid-preconditioned CG backend: its coarse levels, its solves, and the design
-loop on it (warm starts included) resuming bit-identical."""
+"""The multigrid-preconditioned CG backend: its coarse levels, its solves (coarse levels
+from the previous matrix included), and the design loop on it (warm starts and the lag
+included) resuming bit-identical."""
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -97,6 +99,35 @@ def test_solves_to_its_tolerance_and_a_good_guess_needs_no_iteration(
     np.testing.assert_array_equal(factor.solve(rhs), u)
 
 
+def test_coarse_levels_from_the_previous_matrix_built_ahead_by_the_solve(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    model, first, rhs = _system(3)
+    x = np.random.default_rng(8).uniform(0.05, 1.0, model.grid.n_elements)
+    second = model.structure(x) + model.input.spring + model.output.spring
+    pattern = model.assembler.pattern
+
+    def setup() -> Multigrid:
+        direct = functools.partial(make_solver, backend="multifrontal")
+        return Multigrid(pattern, direct, coarse_dofs=200, rtol=1e-9)
+
+    unlagged = setup().factorise(second, previous=first).solve(rhs)  # a small grid: no lag
+    np.testing.assert_array_equal(unlagged, setup().factorise(second).solve(rhs))
+    monkeypatch.setattr(multigrid, "THREADED_MIN_DOFS", 0)  # threaded solves, and the lag
+    mg = setup()
+    assert mg.lags
+    mg.factorise(first).solve(rhs)
+    assert mg._ahead is not None
+    assert mg._ahead._built is not None  # by the solve's idle worker
+    factor = mg.factorise(second, previous=first)
+    u = factor.solve(rhs)
+    residual = np.linalg.norm(_dense(pattern, second) @ u - rhs, axis=0)
+    assert (residual / np.linalg.norm(rhs, axis=0)).max() <= 1e-9
+    assert not np.array_equal(u, unlagged)  # another preconditioner, another CG path
+    # built on demand when nothing was built ahead: the same bits
+    np.testing.assert_array_equal(setup().factorise(second, previous=first).solve(rhs), u)
+
+
 def test_not_converging_is_a_clear_error() -> None:
     model, data, rhs = _system(2)
     mg = Multigrid(
@@ -126,9 +157,16 @@ def test_auto_chooses_multigrid_for_large_grids(monkeypatch: pytest.MonkeyPatch)
         make_solver(pattern_2d, "lu")
 
 
+@pytest.mark.parametrize("lagged", [False, True], ids=["exact-coarse", "lagged-coarse"])
 def test_a_3d_design_on_multigrid_matches_the_direct_one_and_resumes_exactly(
-    tmp_path: Path,
+    tmp_path: Path, lagged: bool, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    if lagged:  # coarse levels from the previous iteration's matrix, as on a large grid;
+        # three levels and the lag take another CG path, on which this small design drifts
+        # 1e-3 from the direct one at 1e-4: compared at 1e-8, it ends within 1e-6
+        monkeypatch.setattr(multigrid, "THREADED_MIN_DOFS", 0)
+        monkeypatch.setattr(linsolve, "MGCG_COARSE_DOFS", 500)
+        monkeypatch.setattr(linsolve, "MGCG_RTOL", 1e-8)
     problem = gripper_finger(16, 8, dim=3, nelz=4, max_iter=12, tol=0.0)
     direct = optimise(problem, solver="multifrontal")
     iterative = optimise(problem, solver="mgcg")
