@@ -10,7 +10,8 @@ Backends, chosen by name:
   right-hand side (no factorisation kept);
 * ``"mgcg"``: conjugate gradients preconditioned by geometric multigrid on the grid
   (:mod:`multigrid`), iterative to a relative residual of ``MGCG_RTOL`` (1e-4), each solve
-  starting from the last one's solution;
+  starting from the last one's solution and, on a large grid, its coarse levels built from
+  the last matrix (``MGCG_LAG``);
 * ``"direct"``: the first available direct backend in the order above, for results that
   should not carry an iterative solve's tolerance (a design's figures of merit);
 * ``"auto"``: ``"mgcg"`` for a grid of at least ``MGCG_MIN_DOFS`` dofs, where it outruns a
@@ -48,6 +49,7 @@ SOLVER_NAMES = (*BACKENDS, "direct", "auto")  # every name make_solver takes
 MGCG_MIN_DOFS = 10_000
 MGCG_RTOL = 1e-4  # mgcg's relative residual (bench/bench_tolerance.py measures its effect)
 MGCG_COARSE_DOFS = 6000  # mgcg coarsens while a level has more dofs
+MGCG_LAG = True  # mgcg's coarse levels from the previous matrix on a large grid (multigrid doc)
 P = ParamSpec("P")
 R = TypeVar("R")
 
@@ -131,7 +133,9 @@ def make_solver(pattern: LowerPattern, backend: str = "auto") -> Solver:
         return Multifrontal(pattern, pattern.dof_grid, LEAF_NODES)
     if backend == "mgcg":
         coarse_solver = functools.partial(make_solver, backend="multifrontal")
-        return Multigrid(pattern, coarse_solver, coarse_dofs=MGCG_COARSE_DOFS, rtol=MGCG_RTOL)
+        return Multigrid(
+            pattern, coarse_solver, coarse_dofs=MGCG_COARSE_DOFS, rtol=MGCG_RTOL, lag=MGCG_LAG
+        )
     if backend == "cholmod":
         return _Cholmod(pattern)
     return _SciPy(pattern, factorise=backend == "scipy")

@@ -17,9 +17,9 @@ the core that its first finished column leaves idle, for the next factorisation 
 That takes the Galerkin product and the coarsest factorisation (a quarter of the 3D
 gripper's iteration) off the loop's path. Any symmetric positive-definite coarse matrix
 keeps the V-cycle a symmetric positive-definite preconditioner, so CG converges to the same
-tolerance; a coarse matrix one design update old cost the 3D gripper 5 % more CG
-iterations. The rule depends on the grid's size alone, so results do not depend on the
-machine's cores.
+tolerance; a coarse matrix one design update old cost the 3D gripper's 200 iterations 1 %
+more CG iterations. The rule depends on the grid's size alone, so results do not depend on
+the machine's cores; ``lag=False`` turns it off.
 
 The solve is iterative: its relative residual is at most ``rtol``, not exact. The design
 loop's, 1e-4, ended the 3D gripper's 200 iterations on the design of 1e-6 in all but 0.06 %
@@ -242,9 +242,11 @@ class Multigrid:
         max_iter: int = 500,
         degree: int = 3,
         smoothing_ratio: float = 0.15,
+        lag: bool = True,
     ) -> None:
         """``coarse_solver`` makes the direct solver of the coarsest pattern (a linsolve
-        Solver); the grid is coarsened while a level has more than ``coarse_dofs`` dofs."""
+        Solver); the grid is coarsened while a level has more than ``coarse_dofs`` dofs;
+        ``lag=False`` builds every factorisation's coarse levels from its own matrix."""
         if pattern.dof_grid is None:
             raise ValueError("multigrid needs the matrix's grid (pattern.dof_grid)")
         self.rtol, self.max_iter, self.degree = rtol, max_iter, degree
@@ -275,7 +277,7 @@ class Multigrid:
         self.sizes = tuple(level.pattern.n for level in levels)
         #: Whether a factorisation given the previous matrix builds its coarse levels from it
         #: (see the module doc).
-        self.lags = len(levels) > 1 and pattern.n >= THREADED_MIN_DOFS
+        self.lags = lag and len(levels) > 1 and pattern.n >= THREADED_MIN_DOFS
         self._ahead: _Ahead | None = None
 
     def factorise(
