@@ -24,7 +24,7 @@ the machine's cores; ``lag=False`` turns it off.
 The solve is iterative: its relative residual is at most ``rtol``, not exact. The design
 loop's, 1e-4, ended the 3D gripper's 200 iterations on the design of 1e-6 in all but 0.06 %
 of the elements (solid or void at 0.5) and on its u_out to 1e-4, with 35 % fewer CG
-iterations (``bench/bench_tolerance.py``).
+iterations; with the lag, in all but 0.38 % and to 3.2e-4 (``bench/bench_tolerance.py``).
 """
 
 from __future__ import annotations
