@@ -290,9 +290,12 @@ class Multigrid:
         if len(self._levels) == 1:
             return MultigridFactor(self, system, [], [], [], self._coarse.factorise(data), None)
         source = previous if previous is not None and self.lags else data
-        ahead = self._ahead if self._ahead is not None and self._ahead.holds(source) else None
-        coarse = (ahead or _Ahead(source, self._coarse_levels)).result()
-        self._ahead = _Ahead(data, self._coarse_levels) if self.lags else None
+        ahead = self._ahead
+        if ahead is None or not ahead.holds(source):
+            ahead = _Ahead(source, self._coarse_levels)
+        coarse = ahead.result()
+        if self.lags:  # the next factorisation's, unless they are these
+            self._ahead = ahead if source is data else _Ahead(data, self._coarse_levels)
         fine = _Symmetric(self._levels[0].pattern, data.astype(np.float32))
         return MultigridFactor(
             self,

@@ -117,10 +117,10 @@ def test_coarse_levels_from_the_previous_matrix_built_ahead_by_the_solve(
     mg = setup()
     assert mg.lags
     mg.factorise(first).solve(rhs)
-    assert mg._ahead is not None
-    assert mg._ahead._built is not None  # by the solve's idle worker
     factor = mg.factorise(second, previous=first)
     u = factor.solve(rhs)
+    assert mg._ahead is not None
+    assert mg._ahead._built is not None  # the second matrix's, by the solve's idle worker
     residual = np.linalg.norm(_dense(pattern, second) @ u - rhs, axis=0)
     assert (residual / np.linalg.norm(rhs, axis=0)).max() <= 1e-9
     assert not np.array_equal(u, unlagged)  # another preconditioner, another CG path
