@@ -1,6 +1,10 @@
 """Lattice-tower sections built from a description file: legs, horizontal and diagonal
 bracing, each a catalogue member along a segment, and the tower as static PyBullet bodies
-for collision queries (neighbouring members block some approaches: ``sim.climber``)."""
+for collision queries (neighbouring members block some approaches: ``sim.climber``).
+
+Members are named ``leg{i}`` (corner i, bottom to top; ``leg{i}.{lv}``, one per panel, when
+the legs change profile per level), ``h{lv}.{i}`` (the ring at level lv = 1..levels) and
+``d{lv}.{i}a`` / ``d{lv}.{i}b`` (the X in face i of panel lv = 0..levels-1)."""
 
 from __future__ import annotations
 
@@ -131,7 +135,13 @@ def load_tower(catalogue: Catalogue, path: str | Path | None = None) -> Tower:
     leg, hor, dia = (rolls.get(k, 0.0) for k in KINDS)
     out: list[TrussMember] = []
     for i in range(4):
-        out.append(TrussMember(f"leg{i}", kinds["legs"][0], rings[0][i], rings[-1][i], leg))
+        if isinstance(doc["legs"], str):  # one profile: each leg one member, bottom to top
+            out.append(TrussMember(f"leg{i}", kinds["legs"][0], rings[0][i], rings[-1][i], leg))
+            continue
+        for lv in range(levels):  # one profile per level: a member per panel
+            out.append(
+                TrussMember(f"leg{i}.{lv}", kinds["legs"][lv], rings[lv][i], rings[lv + 1][i], leg)
+            )
     for lv, r in enumerate(rings[1:], start=1):
         m = kinds["horizontals"][lv - 1]
         for i in range(4):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -66,3 +67,25 @@ def test_bad_tower_descriptions(catalogue: Catalogue, tmp_path: Path) -> None:
     bad.write_text("schema: other\n")
     with pytest.raises(TowerDescriptionError, match="schema"):
         load_tower(catalogue, bad)
+
+
+def test_legs_take_a_profile_per_level(catalogue: Catalogue, tmp_path: Path) -> None:
+    text = (
+        "schema: trusstouch-tower/1\nbase_width: 1.2\ntop_width: 1.0\nheight: 2.4\nlevels: 3\n"
+        "legs: {legs}\nhorizontals: L50x50x5\ndiagonals: L50x50x5\n"
+    )
+    path = tmp_path / "t.yaml"
+    path.write_text(text.format(legs="[L65x65x7, L50x50x5, L40x40x4]"))
+    by_name = {m.name: m for m in load_tower(catalogue, path).members}
+    assert "leg0" not in by_name
+    for i in range(4):
+        legs = [by_name[f"leg{i}.{lv}"] for lv in range(3)]
+        assert [m.member.id for m in legs] == ["L65x65x7", "L50x50x5", "L40x40x4"]
+        assert [m.start[2] for m in legs] == pytest.approx([0.0, 0.8, 1.6])
+        assert legs[-1].end[2] == pytest.approx(2.4)
+        for lower, upper in itertools.pairwise(legs):
+            assert np.allclose(lower.end, upper.start)  # one straight corner, panel by panel
+    path.write_text(text.format(legs="L50x50x5"))
+    legs = [m for m in load_tower(catalogue, path).members if m.name.startswith("leg")]
+    assert [m.name for m in legs] == ["leg0", "leg1", "leg2", "leg3"]
+    assert legs[0].length_m > 2.4

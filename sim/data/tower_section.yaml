@@ -1,6 +1,7 @@
 # A lattice-tower section: four corner legs on a tapering square, horizontal bracing at
 # each level and X bracing in every face panel. Lengths in metres, members from the
-# catalogue: one name for every level, or a list of one per level (bottom to top).
+# catalogue: one name for every level, or a list of one per level (bottom to top; legs
+# given a list become one member per panel, leg0.0 .. leg3.<levels-1>).
 # roll_deg turns each kind of section about its axis from the member frame's AoA 0 (the
 # approach nearest the horizontal), as the members are bolted in. Describe your own
 # section in a file of this form.
