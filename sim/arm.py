@@ -5,7 +5,8 @@ The gripper that holds the truss is the arm's root (a fixed base); after each st
 robot re-roots at the other end, as an inchworm does. Inverse kinematics is PyBullet's
 damped least squares from several seeded starts, each answer checked by forward
 kinematics; poses and the joint-space paths between them are checked for collisions with
-the truss's members and between the robot's own links.
+the truss's members and between the robot's own links (the paths themselves are planned by
+``sim.motion``, on OMPL).
 """
 
 from __future__ import annotations
@@ -61,9 +62,6 @@ POS_TOL_M = 0.002
 ANGLE_TOL_RAD = np.deg2rad(1.5)
 PATH_STEP_RAD = np.deg2rad(4.0)
 CLEARANCE_M = 0.005
-EXTEND_RAD = np.deg2rad(20.0)
-"""The longest joint step of the path planner's trees."""
-SHORTCUTS = 40
 SELF_PAIRS = tuple((i, j) for i in range(8) for j in range(i + 3, 8))
 """Capsules (root gripper, six links, tip gripper) that can fold onto each other: those
 three or more apart along the chain (nearer ones meet only at their joint housings)."""
@@ -92,10 +90,12 @@ class Arm:
         self.geometry = geometry or ArmGeometry()
         self.client = truss.client
         self.limits = np.deg2rad(np.asarray(self.geometry.limits_deg, dtype=np.float64))
-        self.body = self._build()
+        self.body, self.probe = self._build()
         self.q = np.zeros(N_JOINTS)
+        self.root = Pose(np.zeros(3), np.eye(3))
+        """Where the root gripper holds (its palm frame)."""
 
-    def _build(self) -> int:
+    def _build(self) -> tuple[int, int]:
         g, cl = self.geometry, self.client
         bx, by, bz = (v / 2 for v in g.gripper_box_m)
         centre_y = g.gripper_box_m[1] / 2 - 0.10  # from 0.10 below the palm face upwards
@@ -141,10 +141,13 @@ class Arm:
             linkJointAxis=[list(a) for a in g.axes] + [[0, 0, 1]],
             physicsClientId=cl,
         )
-        return int(body)
+        # A lone gripper envelope, for testing where the gripper fits before any IK.
+        probe = pb.createMultiBody(0.0, gripper, -1, [0, 0, -50.0], physicsClientId=cl)
+        return int(body), int(probe)
 
     def set_root(self, pose: Pose) -> None:
         """Root the arm at a gripper holding the truss at ``pose``."""
+        self.root = pose
         pb.resetBasePositionAndOrientation(
             self.body,
             pose.position.tolist(),
@@ -283,19 +286,56 @@ class Arm:
         with self.kept():
             return self._hits(q, allowed)
 
+    def gripper_clear(self, pose: Pose, members: set[int]) -> bool:
+        """Whether the open gripper's envelope alone, with its palm at ``pose``, is clear of
+        every member but ``members``."""
+        cl = self.client
+        pb.resetBasePositionAndOrientation(
+            self.probe, pose.position.tolist(), quaternion(pose.rotation), physicsClientId=cl
+        )
+        for j in self._near(self.probe, -1, CLEARANCE_M):
+            if j not in members and pb.getClosestPoints(
+                self.probe, self.truss.bodies[j], CLEARANCE_M, physicsClientId=cl
+            ):
+                return False
+        return True
+
+    def clearance(self, q: Vec, allowed: set[tuple[int, int]], up_to: float) -> float:
+        """The least distance (at most ``up_to``) from the robot at ``q`` to a member it
+        may not touch."""
+        cl = self.client
+        least = up_to
+        with self.kept():
+            self.set_joints(q)
+            for link in range(-1, TIP + 1):
+                for j in self._near(self.body, link, up_to):
+                    if (link, j) in allowed:
+                        continue
+                    for c in pb.getClosestPoints(
+                        self.body, self.truss.bodies[j], up_to, linkIndexA=link, physicsClientId=cl
+                    ):
+                        least = min(least, float(c[8]))
+        return max(least, 0.0)
+
+    def _near(self, body: int, link: int, margin: float) -> list[int]:
+        """The members whose bounding boxes come within ``margin`` of a link's (Bullet's
+        broadphase names them; only those are measured)."""
+        cl = self.client
+        lo, hi = pb.getAABB(body, link, physicsClientId=cl)
+        found = pb.getOverlappingObjects(
+            np.asarray(lo) - margin, np.asarray(hi) + margin, physicsClientId=cl
+        )
+        members = (self.truss.member_of.get(b) for b, _ in found or ())
+        return sorted({j for j in members if j is not None})
+
     def _hits(self, q: Vec, allowed: set[tuple[int, int]]) -> str | None:
         self.set_joints(q)
         cl = self.client
         for link in range(-1, TIP + 1):
-            # Bullet's broadphase names the members near the link; only those are measured.
-            lo, hi = pb.getAABB(self.body, link, physicsClientId=cl)
-            near = pb.getOverlappingObjects(
-                np.asarray(lo) - CLEARANCE_M, np.asarray(hi) + CLEARANCE_M, physicsClientId=cl
-            )
-            for body, _ in near or ():
-                j = self.truss.member_of.get(body)
-                if j is None or (link, j) in allowed:
+            for j in self._near(self.body, link, CLEARANCE_M):
+                if (link, j) in allowed:
                     continue
+                body = self.truss.bodies[j]
                 if pb.getClosestPoints(
                     self.body, body, CLEARANCE_M, linkIndexA=link, physicsClientId=cl
                 ):
@@ -355,83 +395,6 @@ class Arm:
             if hit is not None:
                 return hit
         return None
-
-    def plan(
-        self,
-        q0: Vec,
-        q1: Vec,
-        allowed: set[tuple[int, int]],
-        seed: int | np.random.SeedSequence = 0,
-        max_nodes: int = 1000,
-    ) -> list[Vec] | None:
-        """A collision-free joint path q0 -> q1 (waypoints after q0, ending at q1): the
-        straight line if it is clear, else bidirectional RRT-Connect (seeded) shortened by
-        random shortcuts; None when no path is found within ``max_nodes`` samples."""
-        if self.path_collision(q0, q1, allowed) is None:
-            return [q1]
-        rng = np.random.default_rng(seed)
-        trees: tuple[list[Vec], list[Vec]] = ([q0], [q1])
-        parents: tuple[list[int], list[int]] = ([-1], [-1])
-        for _ in range(max_nodes):
-            sample = rng.uniform(-self.limits, self.limits)
-            a, b = (0, 1) if len(trees[0]) <= len(trees[1]) else (1, 0)
-            new = self._extend(trees[a], parents[a], sample, allowed)
-            if new is None:
-                continue
-            if self._connect(trees[b], parents[b], trees[a][new], allowed):
-                path = self._join(trees, parents, a, new)
-                return self._shortcut(path, allowed, rng)[1:]
-        return None
-
-    def _extend(
-        self, tree: list[Vec], parents: list[int], target: Vec, allowed: set[tuple[int, int]]
-    ) -> int | None:
-        near = int(np.argmin([np.abs(q - target).max() for q in tree]))
-        step = target - tree[near]
-        reach = np.abs(step).max()
-        q = tree[near] + step * min(1.0, EXTEND_RAD / reach) if reach > 0 else target
-        if self.path_collision(tree[near], q, allowed) is not None:
-            return None
-        tree.append(q)
-        parents.append(near)
-        return len(tree) - 1
-
-    def _connect(
-        self, tree: list[Vec], parents: list[int], target: Vec, allowed: set[tuple[int, int]]
-    ) -> bool:
-        while True:
-            new = self._extend(tree, parents, target, allowed)
-            if new is None:
-                return False
-            if np.abs(tree[new] - target).max() < 1e-9:
-                return True
-
-    @staticmethod
-    def _join(
-        trees: tuple[list[Vec], list[Vec]], parents: tuple[list[int], list[int]], a: int, new: int
-    ) -> list[Vec]:
-        def back(t: int, i: int) -> list[Vec]:
-            out = []
-            while i >= 0:
-                out.append(trees[t][i])
-                i = parents[t][i]
-            return out
-
-        half_a = back(a, new)[::-1]  # root of tree a .. new
-        half_b = back(1 - a, len(trees[1 - a]) - 1)  # the connected node .. root of tree b
-        path = half_a + half_b[1:]
-        return path if a == 0 else path[::-1]
-
-    def _shortcut(
-        self, path: list[Vec], allowed: set[tuple[int, int]], rng: np.random.Generator
-    ) -> list[Vec]:
-        for _ in range(SHORTCUTS):
-            if len(path) < 3:
-                break
-            i, j = sorted(rng.choice(len(path), 2, replace=False))
-            if j - i > 1 and self.path_collision(path[i], path[j], allowed) is None:
-                path = path[: i + 1] + path[j:]
-        return path
 
     def motion_s(self, *qs: Vec) -> float:
         """How long the arm takes through the joint-space waypoints ``qs``."""

@@ -1,0 +1,444 @@
+"""Planning the climbing robot's next hold: where along the member, at which approach and
+in which arm configuration the free gripper closes, and the motion there.
+
+A climber chooses holds, not just paths. For a step to a member the planner searches
+candidate holds (``t`` within the mission's tolerance of the preferred one, every approach
+on the 10° grid, every IK branch the arm finds), throws out those whose gripper would touch
+a neighbouring member, ranks the rest by motion, nearness to the preferred ``t``, the
+secure-grasp rate of the approach for the profile (``SecureRates``) and clearance, and
+keeps only those from which the *next* step can start: after the load moves onto the new
+hold, the gripper left behind must be able to back off its member. The best survivors get
+a straight approach and a joint path from OMPL (``sim.motion``); the first that has both is
+the plan. Failures are typed (:class:`PlanFailure`): the step, the member and why.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from trusstouch.sim.arm import TIP, Arm, Pose, Vec
+from trusstouch.sim.grasp import APPROACH_PRELOAD_MM, approach_offset_mm
+from trusstouch.sim.gripper_description import GripperDescription
+from trusstouch.sim.motion import JointPlanner
+from trusstouch.sim.secure_rates import SecureRates
+from trusstouch.sim.truss import Tower
+from trusstouch.skills.catalogue import aoa_grid, wrap_aoa
+
+log = logging.getLogger(__name__)
+
+RETRACT_M = 0.15
+"""How far the open gripper backs off along its approach before it moves elsewhere."""
+STRAIGHT_STEPS = 6
+"""A full straight approach or retreat: RETRACT_M in 25 mm steps."""
+MIN_RETRACT_STEPS = 3
+"""At least this many 25 mm steps back (75 mm) before the gripper may move sideways: the
+open fingers then clear the member."""
+SLIDE_M = 0.06
+"""A retreat's fallback: slide the open gripper this far along the member first."""
+STEP_DEG = 10.0
+T_GRID = 0.05
+"""Candidate holds along the member are this far apart (as a fraction of its length)."""
+T_MIN = 0.05
+DEFAULT_TOLERANCE = 0.25
+"""How far from the mission's ``at`` the robot may hold, as a fraction of the member."""
+IK_CANDIDATES = 48
+"""Holds (t, approach) ranked best before inverse kinematics that get an IK search."""
+IK_STARTS = 4
+PLANNED = 10
+"""Ranked candidates that get a joint path searched before the step gives up."""
+REVERSED_SIGNS = np.array([1.0, -1.0, 1.0, 1.0, 1.0, -1.0, 1.0])
+"""Joints read from the other end: the yaw joints, whose axis the half turn between the
+grippers keeps, change sign."""
+CLEARANCE_M = 0.06
+"""Clearance beyond this no longer improves a hold's score."""
+
+
+class FailureKind(enum.Enum):
+    NO_RETREAT = "cannot back the free gripper off its member"
+    NO_REACH = "no approach the arm reaches without touching the truss"
+    NO_APPROACH = "no straight approach to a clear backed-off pose"
+    NO_LOOKAHEAD = "no hold leaves the other gripper room to back off"
+    NO_PATH = "no collision-free path"
+    NO_TURN = "the arm cannot make that turn about the member"
+
+
+@dataclass(frozen=True)
+class PlanFailure:
+    """Why a step has no plan: its kind, the member and step it was for, and detail."""
+
+    kind: FailureKind
+    member: str
+    step: str
+    detail: str = ""
+
+    def __str__(self) -> str:
+        more = f" ({self.detail})" if self.detail else ""
+        return f"{self.step}: {self.kind.value}{more}"
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where a gripper is: at member ``member`` (index), ``t`` along it, at frame angle
+    ``angle_deg`` about it."""
+
+    member: int
+    t: float
+    angle_deg: float
+
+
+@dataclass(frozen=True)
+class MovePlan:
+    """A planned step: the hold and the joint waypoints (from the current pose) there."""
+
+    placement: Placement
+    path: list[Vec]
+    score: float
+    considered: int
+    """Candidate holds weighed (after the gripper clearance test)."""
+
+
+@dataclass(frozen=True)
+class TurnPlan:
+    angle_deg: float
+    path: list[Vec]
+
+
+@dataclass
+class Ring:
+    """The free gripper's reachable approaches about its member: for each frame angle, the
+    backed-off joint waypoints round to it and the straight approach's waypoints there."""
+
+    route: dict[float, list[Vec]] = field(default_factory=dict)
+    grasp: dict[float, list[Vec]] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class _Candidate:
+    t: float
+    angle: float
+    q: Vec
+    score: float
+
+
+class HoldPlanner:
+    """Plans the free gripper's holds and motions for a robot rooted on ``tower``."""
+
+    def __init__(
+        self,
+        tower: Tower,
+        arm: Arm,
+        gripper: GripperDescription,
+        rates: SecureRates,
+        seed: int = 0,
+        planner: str | None = None,
+    ) -> None:
+        self.tower, self.arm, self.gripper, self.rates = tower, arm, gripper, rates
+        self.seed = seed
+        self.motion = JointPlanner(arm) if planner is None else JointPlanner(arm, planner)
+        self._standoff: dict[tuple[int, float], float] = {}
+        """(member, frame angle) -> the palm's standoff from the member's axis (m)."""
+
+    # Frames and collision sets.
+    def pose(self, p: Placement) -> Pose:
+        """The palm frame of a gripper closing on ``p``: the palm face where the guarded
+        approach first touches."""
+        tm = self.tower.members[p.member]
+        rot = tm.approach(p.angle_deg)
+        key = (p.member, p.angle_deg)
+        if key not in self._standoff:
+            section = tm.member.section.rotated(-tm.section_aoa(p.angle_deg))
+            offset = approach_offset_mm(section, 0.0, self.gripper.palm.width / 2)
+            self._standoff[key] = (offset + self.gripper.pads.proud - APPROACH_PRELOAD_MM) * 1e-3
+        return Pose(tm.point(p.t) + rot[:, 1] * self._standoff[key], rot)
+
+    @staticmethod
+    def allowed(root: Placement, tip_member: int | None) -> set[tuple[int, int]]:
+        """The held member may touch the holding gripper; ``tip_member`` the free one."""
+        allowed = {(-1, root.member)}
+        if tip_member is not None:
+            allowed.add((TIP, tip_member))
+        return allowed
+
+    def clear(self, q: Vec, root: Placement) -> bool:
+        """Whether the free gripper at ``q`` is clear of every member."""
+        return self.arm.collision(q, self.allowed(root, None)) is None
+
+    def name(self, index: int) -> str:
+        return self.tower.members[index].name
+
+    # Parking.
+    def park(self, root: Placement) -> Vec:
+        """A pose folding the free gripper clear of the truss (the robot's start)."""
+        rng = np.random.default_rng([self.seed, 1])
+        for scale in np.linspace(0.2, 1.0, 40):
+            q = np.asarray(rng.uniform(-self.arm.limits, self.arm.limits) * scale, np.float64)
+            if self.arm.collision(q, self.allowed(root, None)) is None:
+                return q
+        raise RuntimeError("no collision-free pose to park the free gripper at the start")
+
+    # A step to another member.
+    def plan_move(
+        self,
+        q0: Vec,
+        root: Placement,
+        free: Placement | None,
+        index: int,
+        t: float,
+        tolerance: float = DEFAULT_TOLERANCE,
+        attempt: int = 0,
+    ) -> MovePlan | PlanFailure:
+        """The best hold on member ``index`` near ``t`` and the path there from ``q0``."""
+        step = f"move to {self.name(index)} at t = {t:.2f}"
+        with self.arm.kept():
+            return self._plan_move(q0, root, free, index, t, tolerance, attempt, step)
+
+    def _plan_move(
+        self,
+        q0: Vec,
+        root: Placement,
+        free: Placement | None,
+        index: int,
+        t: float,
+        tolerance: float,
+        attempt: int,
+        step: str,
+    ) -> MovePlan | PlanFailure:
+        name = self.name(index)
+        if free is None:
+            ways: Iterator[list[Vec]] = iter([[]])
+        else:
+            ways = self.retreats(q0, root, free)
+        first_failure: PlanFailure | None = None
+        for back in ways:
+            start = back[-1] if back else q0
+            result = self._plan_from(start, root, free, index, t, tolerance, attempt, step)
+            if isinstance(result, MovePlan):
+                return MovePlan(
+                    result.placement, [*back, *result.path], result.score, result.considered
+                )
+            first_failure = first_failure or result
+            if result.kind is FailureKind.NO_REACH:
+                break  # another way off the old member does not bring the new one nearer
+        if first_failure is None:
+            return PlanFailure(FailureKind.NO_RETREAT, name, step)
+        return first_failure
+
+    def _holds(self, index: int, t: float, tolerance: float) -> list[float]:
+        lo, hi = max(T_MIN, t - tolerance), min(1.0 - T_MIN, t + tolerance)
+        ts = {round(float(x), 4) for x in np.arange(lo, hi + 1e-9, T_GRID)} | {
+            round(float(np.clip(t, lo, hi)), 4)
+        }
+        return sorted(ts, key=lambda x: (abs(x - t), x))
+
+    def _plan_from(
+        self,
+        start: Vec,
+        root: Placement,
+        free: Placement | None,
+        index: int,
+        t: float,
+        tolerance: float,
+        attempt: int,
+        step: str,
+    ) -> MovePlan | PlanFailure:
+        name = self.name(index)
+        arm = self.arm
+        near = self.allowed(root, index)
+        root_pose = self.pose(root)
+        member = self.tower.members[index]
+        ranked: list[tuple[float, float, float]] = []
+        for tt in self._holds(index, t, tolerance):
+            for angle in aoa_grid(STEP_DEG):
+                p = Placement(index, tt, float(angle))
+                target = self.pose(p)
+                if not self._within_reach(root_pose, target) or not self._gripper_fits(
+                    target, index
+                ):
+                    continue
+                # The arm comes from the holding gripper: approaches facing it come first.
+                to_root = root_pose.position - target.position
+                facing = float(target.rotation[:, 1] @ to_root / (np.linalg.norm(to_root) + 1e-9))
+                secure = self.rates.rate(member.member, member.section_aoa(float(angle)))
+                score = abs(tt - t) / max(tolerance, 1e-6) + 2.0 * (1.0 - secure) - facing
+                ranked.append((score, tt, float(angle)))
+        if not ranked:
+            return PlanFailure(FailureKind.NO_REACH, name, step, "every approach touches the truss")
+        ranked.sort()
+        candidates: list[_Candidate] = []
+        for pre, tt, angle in ranked[:IK_CANDIDATES]:
+            target = self.pose(Placement(index, tt, angle))
+            seed = (self.seed * 7919 + index * 131 + round(angle) + attempt) % 2**31
+            for q in arm.solutions(target, start, near, starts=IK_STARTS, seed=seed):
+                motion = float(np.abs(q - start).max())
+                clearance = self._clearance(q, near)
+                score = pre + motion / np.pi + 2.0 * (CLEARANCE_M - clearance) / CLEARANCE_M
+                candidates.append(_Candidate(tt, angle, q, score))
+        if not candidates:
+            return PlanFailure(FailureKind.NO_REACH, name, step)
+        candidates.sort(key=lambda c: (c.score, c.t, c.angle))
+        kinds: list[FailureKind] = []
+        planned = 0
+        for c in candidates:
+            if planned >= PLANNED:
+                break
+            p = Placement(index, c.t, c.angle)
+            target = self.pose(p)
+            approach = self._approach(c.q, target, near, root)
+            if approach is None:
+                kinds.append(FailureKind.NO_APPROACH)
+                continue
+            if free is not None and not self._leaves_room(c.q, p, root):
+                kinds.append(FailureKind.NO_LOOKAHEAD)
+                continue
+            planned += 1
+            seed = (self.seed * 104729 + index * 997 + round(c.angle) + 7 * attempt) % 2**31
+            transfer = self.motion.plan(start, approach[-1], self.allowed(root, None), seed)
+            if transfer.path is None:
+                kinds.append(FailureKind.NO_PATH)
+                continue
+            path = [*transfer.path, *approach[::-1][1:], c.q]
+            return MovePlan(p, path, c.score, len(ranked))
+        kind = FailureKind.NO_PATH if FailureKind.NO_PATH in kinds else kinds[0]
+        return PlanFailure(kind, name, step, f"{len(candidates)} holds tried")
+
+    def _within_reach(self, root: Pose, target: Pose) -> bool:
+        """Whether the wrist pitch joint at ``target`` is within the two long links' span
+        of the shoulder pitch joint at ``root`` (the elbow's limit sets the least span)."""
+        g = self.arm.geometry
+        to_pitch = g.wrist_m + 2 * g.short_m
+        shoulder = root.position + to_pitch * root.rotation[:, 1]
+        wrist = target.position + to_pitch * target.rotation[:, 1]
+        span = float(np.linalg.norm(wrist - shoulder))
+        folded = 2 * g.long_m * np.sin(np.deg2rad(180.0 - g.limits_deg[3]) / 2)
+        return bool(folded <= span <= 2 * g.long_m)
+
+    def _gripper_fits(self, target: Pose, index: int) -> bool:
+        """The open gripper alone, at the grasp and the backed-off pose, touches only its
+        member (a cheap test before any inverse kinematics)."""
+        return self.arm.gripper_clear(target, {index}) and self.arm.gripper_clear(
+            target.backed_off(RETRACT_M), set()
+        )
+
+    def _clearance(self, q: Vec, allowed: set[tuple[int, int]]) -> float:
+        return self.arm.clearance(q, allowed, CLEARANCE_M)
+
+    def _approach(
+        self, q: Vec, target: Pose, near: set[tuple[int, int]], root: Placement
+    ) -> list[Vec] | None:
+        """Waypoints from the grasp at ``q`` outward along a way off the member, ending
+        clear of every member (the approach is this, reversed)."""
+        for way in self._ways(target):
+            out = self._line_through(q, target, way, near)
+            if out is not None and self.clear(out[-1], root):
+                return [q, *out]
+        return None
+
+    def _line_through(
+        self, q: Vec, start: Pose, way: Sequence[Pose], allowed: set[tuple[int, int]]
+    ) -> list[Vec] | None:
+        """Straight Cartesian segments from ``start`` through the poses of ``way``; None
+        when the arm cannot make them at least MIN_RETRACT_STEPS long."""
+        out: list[Vec] = []
+        here, qq = start, q
+        for k, goal in enumerate(way):
+            seg = self.arm.line(qq, here, goal, allowed)
+            last = k == len(way) - 1
+            steps = max(1, int(np.ceil(np.linalg.norm(goal.position - here.position) / 0.025)))
+            if (not last and len(seg) < steps) or (last and len(seg) < MIN_RETRACT_STEPS):
+                return None
+            out += seg
+            here, qq = goal, seg[-1]
+        return out
+
+    @staticmethod
+    def _ways(here: Pose) -> list[list[Pose]]:
+        """Ways off a member: straight back, back and along it, back and across, or a short
+        slide along the member first (the open fingers slide along or round it)."""
+        x, y, z = (here.rotation[:, k] for k in range(3))
+        ways: list[list[Pose]] = []
+        for w in (y, y + 0.7 * z, y - 0.7 * z, y + 0.7 * x, y - 0.7 * x):
+            ways.append([Pose(here.position + RETRACT_M * w / np.linalg.norm(w), here.rotation)])
+        for s in (1.0, -1.0):
+            slid = Pose(here.position + s * SLIDE_M * z, here.rotation)
+            ways.append([slid, slid.backed_off(RETRACT_M)])
+        return ways
+
+    def retreats(self, q0: Vec, root: Placement, free: Placement) -> Iterator[list[Vec]]:
+        """Joint waypoints off the member the free gripper is at, each ending clear of it:
+        straight ways first, then planned paths to backed-off poses (on which the open
+        fingers may brush the member they leave)."""
+        here = self.arm.tip_pose(q0)
+        near = self.allowed(root, free.member)
+        for way in self._ways(here):
+            back = self._line_through(q0, here, way, near)
+            if back is not None and self.clear(back[-1], root):
+                yield back
+        for k, way in enumerate(self._ways(here)[:3]):
+            goals = self.arm.solutions(way[-1], q0, self.allowed(root, None), starts=8, seed=k)
+            for goal in goals[:2]:
+                seed = (self.seed * 31 + free.member * 7 + k) % 2**31
+                result = self.motion.plan(q0, goal, near, seed)
+                if result.path is not None:
+                    yield result.path
+
+    def _leaves_room(self, q: Vec, p: Placement, root: Placement) -> bool:
+        """Whether, once the load is on the hold ``p`` at ``q``, the gripper left on the
+        old root member can back off it along a straight way (the next step's start)."""
+        arm = self.arm
+        old_root = arm.root
+        new_root = arm.tip_pose(q)
+        q_rev = q[::-1] * REVERSED_SIGNS
+        arm.set_root(new_root)
+        try:
+            here = arm.tip_pose(q_rev)
+            near = self.allowed(p, root.member)
+            for way in self._ways(here):
+                back = self._line_through(q_rev, here, way, near)
+                if back is not None and self.clear(back[-1], p):
+                    return True
+            return False
+        finally:
+            arm.set_root(old_root)
+
+    # Turns about the member the free gripper is at.
+    def ring(self, q_here: Vec, root: Placement, here: Placement) -> Ring:
+        """Sweep the backed-off pose round the member both ways from the current approach,
+        as far as the arm goes without touching the truss."""
+        arm = self.arm
+        ring = Ring()
+        near = self.allowed(root, here.member)
+        free_set = self.allowed(root, None)
+        with arm.kept():
+            out = next(self.retreats(q_here, root, here), None)
+            if out is None:
+                return ring
+            for direction in (1.0, -1.0):
+                route = list(out)
+                for k in range(1, round(360 / STEP_DEG)):
+                    angle = float(wrap_aoa(here.angle_deg + direction * STEP_DEG * k))
+                    target = self.pose(Placement(here.member, here.t, angle))
+                    back = target.backed_off(RETRACT_M)
+                    prev = route[-1]
+                    pre = arm.solve(back, prev, free_set, 2)
+                    if pre is None or arm.path_collision(prev, pre, free_set):
+                        break
+                    route = [*route, pre]
+                    closing = arm.line(pre, back, target, near)
+                    if len(closing) < STRAIGHT_STEPS:
+                        continue  # passed on the way round: no straight approach here
+                    if angle not in ring.route or len(route) < len(ring.route[angle]):
+                        ring.route[angle], ring.grasp[angle] = route, closing
+        return ring
+
+    def turn(self, ring: Ring, here: Placement, shift_deg: float) -> TurnPlan | PlanFailure:
+        target = float(wrap_aoa(here.angle_deg + shift_deg))
+        if target not in ring.route:
+            return PlanFailure(
+                FailureKind.NO_TURN, self.name(here.member), f"turn {shift_deg:+.0f} deg"
+            )
+        return TurnPlan(target, [*ring.route[target], *ring.grasp[target]])

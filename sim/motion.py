@@ -1,0 +1,155 @@
+"""Joint-space motion planning for the climbing arm on OMPL, with the arm's PyBullet
+collision queries as the validity checker.
+
+OMPL's planners run in the arm's seven-joint box; a state is valid when the arm there
+touches nothing but the allowed (link, member) pairs, and a motion is checked every
+``PATH_STEP_RAD`` of joint travel, as :meth:`Arm.path_collision` does. A search is cut off
+after a number of validity checks (``budget``), not after a wall-clock time, so that a seed
+gives the same path on any machine however loaded; a wall-clock cap only guards against a
+pathological query. OMPL's random numbers are reseeded for every query.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
+
+from trusstouch.sim.arm import PATH_STEP_RAD, Arm, Vec
+
+log = logging.getLogger(__name__)
+
+PLANNERS: dict[str, Callable[[ob.SpaceInformation], ob.Planner]] = {
+    "rrt_connect": og.RRTConnect,
+    "aorrtc": og.AORRTC,
+    "prm": og.PRM,
+}
+"""The OMPL planners a :class:`JointPlanner` can use, by name."""
+DEFAULT_PLANNER = "rrt_connect"
+"""Measured on the tower's transfers (``bench/bench_planners.py``): RRT-Connect finds a
+path fastest; AORRTC keeps improving until its budget is spent and PRM builds a roadmap the
+next query cannot reuse (the arm re-roots at every step, which moves every obstacle)."""
+RANGE_RAD = np.deg2rad(30.0)
+"""The longest motion a tree grows by in one step (OMPL's default, a fifth of the joint
+box's diagonal, makes every extension a long chain of collision checks that mostly fails)."""
+CHECK_BUDGET = 6000
+"""Validity checks a query may spend (about 2 s of collision queries)."""
+WALL_CAP_S = 8.0
+VERIFY_ATTEMPTS = 2
+"""A safety net only: no query runs longer than this, whatever its budget."""
+
+ou.setLogLevel(ou.LOG_WARN)
+
+
+@dataclass(frozen=True)
+class MotionResult:
+    """A planned joint path (the waypoints after the start, ending at the goal), or None,
+    with what the search cost."""
+
+    path: list[Vec] | None
+    checks: int
+    wall_s: float
+
+
+class JointPlanner:
+    """Plans collision-free joint paths for ``arm`` with one of OMPL's planners."""
+
+    def __init__(
+        self, arm: Arm, planner: str = DEFAULT_PLANNER, budget: int = CHECK_BUDGET
+    ) -> None:
+        if planner not in PLANNERS:
+            raise ValueError(f"unknown planner {planner!r}; known: {sorted(PLANNERS)}")
+        self.arm, self.planner, self.budget = arm, planner, budget
+
+    def plan(self, q0: Vec, q1: Vec, allowed: set[tuple[int, int]], seed: int = 0) -> MotionResult:
+        """A path q0 -> q1 touching nothing but ``allowed``: the straight line when it is
+        clear, else OMPL's search, simplified; its path is checked again joint by joint."""
+        t0 = time.perf_counter()
+        arm = self.arm
+        if arm.path_collision(q0, q1, allowed) is None:
+            return MotionResult([q1], 0, time.perf_counter() - t0)
+        spent = 0
+        path = None
+        for attempt in range(VERIFY_ATTEMPTS):
+            with arm.kept():
+                path, checks = self._search(q0, q1, allowed, seed + attempt)
+            spent += checks
+            if path is None or all(
+                arm.path_collision(a, b, allowed) is None for a, b in itertools.pairwise(path)
+            ):
+                break
+            # The two checks sample a motion at different points; a graze one of them
+            # missed sends the search round again.
+            log.debug("OMPL's path grazes the truss between its checks; searching again")
+            path = None
+        wall = time.perf_counter() - t0
+        return MotionResult(None if path is None else path[1:], spent, wall)
+
+    def _search(
+        self, q0: Vec, q1: Vec, allowed: set[tuple[int, int]], seed: int
+    ) -> tuple[list[Vec] | None, int]:
+        arm = self.arm
+        n = len(q0)
+        space = ob.RealVectorStateSpace(n)
+        bounds = ob.RealVectorBounds(n)
+        for j, lim in enumerate(arm.limits):
+            bounds.setLow(j, -float(lim))
+            bounds.setHigh(j, float(lim))
+        space.setBounds(bounds)
+        setup = og.SimpleSetup(space)
+        checks = [0]
+
+        def valid(state: ob.State) -> bool:
+            checks[0] += 1
+            q = np.fromiter((state[j] for j in range(n)), np.float64, n)
+            return arm._hits(q, allowed) is None
+
+        setup.setStateValidityChecker(valid)
+        si = setup.getSpaceInformation()
+        # Motions are checked in steps of PATH_STEP_RAD in the L2 norm, so no joint moves
+        # further between two checks.
+        si.setStateValidityCheckingResolution(PATH_STEP_RAD / space.getMaximumExtent())
+        start, goal = space.allocState(), space.allocState()
+        for j in range(n):
+            start[j], goal[j] = float(q0[j]), float(q1[j])
+        setup.setStartAndGoalStates(start, goal)
+        planner = PLANNERS[self.planner](si)
+        if hasattr(planner, "setRange"):
+            planner.setRange(RANGE_RAD)
+        setup.setPlanner(planner)
+        deadline = time.perf_counter() + WALL_CAP_S
+        budget = self.budget
+
+        def spent() -> bool:
+            return checks[0] >= budget or time.perf_counter() > deadline
+
+        _reseed(seed)
+        solved = setup.solve(ob.PlannerTerminationCondition(spent))
+        if not setup.haveExactSolutionPath() or not bool(solved):
+            return None, checks[0]
+        setup.simplifySolution()
+        p = setup.getSolutionPath()
+        states = [
+            np.fromiter((p.getState(k)[j] for j in range(n)), np.float64, n)
+            for k in range(p.getStateCount())
+        ]
+        states[0], states[-1] = q0.copy(), q1.copy()
+        return states, checks[0]
+
+
+def _reseed(seed: int) -> None:
+    """OMPL seeds each sampler from one process-wide generator; resetting it before a
+    query makes the query repeatable (OMPL logs an error for the reset, not needed here)."""
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LOG_NONE)
+    try:
+        ou.RNG.setSeed(int(seed) % (2**31 - 1) + 1)
+    finally:
+        ou.setLogLevel(level)
