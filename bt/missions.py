@@ -4,7 +4,8 @@
     mission: inspect-one
     world:                      # the embedded simulator: members in order, starting AoAs
       members: [{member: L50x50x5, aoa_deg: 40}]
-      # or a tower to climb: tower: default (or a file), start: {member, at, angle_deg}
+      # or a tower to climb: tower: default (or a file), start: {member, at, angle_deg},
+      # and faults to inject into the robot's grasps: faults: {dead_fsr: 3, after_grasps: 4}
     tree:
       sequence:                 # or selector; memory is required, as in py_trees 2
         name: Inspect
@@ -17,14 +18,16 @@
 Skills are the entry points of the group ``trusstouch.skills``: a factory taking ``name``
 and keyword parameters and returning a behaviour. ``remap`` copies a skill's results
 (``/recognise_beam/<key>``) to the mission's own keys after it succeeds.
-Validation errors name the file, the line and the key.
+Validation errors name the file, the line and the key. What needs the world itself (the
+tower's member names) is checked by the caller that loads it, with :func:`unknown_members`.
 """
 
 from __future__ import annotations
 
+import difflib
 import inspect
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Collection
+from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
@@ -38,6 +41,10 @@ from trusstouch.bt.behaviours import NAMESPACE
 SCHEMA = "trusstouch-mission/1"
 GROUP = "trusstouch.skills"
 COMPOSITES = ("sequence", "selector")
+ROUTE_SKILLS = {"climb_to_member": "member", "climb_route": "goal"}
+"""The skills that take the robot to a member, and the parameter naming it."""
+FAULTS: dict[str, type] = {"dead_fsr": int, "slip": bool, "silent": bool, "after_grasps": int}
+"""``world.faults``: the fields of ``sim.climber.ClimberFaults`` and their types."""
 
 
 class MissionError(ValueError):
@@ -79,12 +86,78 @@ class Mission:
     tower: str | None = None
     """A tower description file (relative to the mission file), or "default"."""
     start: ClimbStart | None = None
+    faults: dict[str, int | bool] = field(default_factory=dict)
+    """Faults to inject into the simulated robot's grasps (:data:`FAULTS`)."""
+    lines: dict[str, int] = field(default_factory=dict)
+    """The file's line of every key path (``world.start.member``, ``tree.sequence...``)."""
+
+    def problem(self, key: str, msg: str) -> str:
+        """A ``FILE:LINE: key: message`` line, at ``key``'s line (or its nearest parent's)."""
+        path = key
+        while path not in self.lines and "." in path:
+            path = path.rsplit(".", 1)[0]
+        return f"{self.source}:{self.lines.get(path, 1)}: {key}: {msg}"
 
     def tower_path(self) -> Path | None:
         """The tower description file; None for the packaged one."""
         if self.tower is None or self.tower == "default":
             return None
         return Path(self.source).parent / self.tower
+
+
+@dataclass(frozen=True)
+class RouteTarget:
+    """A member the mission names for the robot to reach; ``key`` is its path in the file."""
+
+    key: str
+    skill: str
+    member: str
+    at: float | None
+
+
+def fault_problem(name: str, value: object) -> str | None:
+    """Why ``value`` is not a valid ``name`` fault, or None."""
+    kind = FAULTS.get(name)
+    if kind is None:
+        return f"unknown fault; expected one of {sorted(FAULTS)}"
+    if kind is bool and not isinstance(value, bool):
+        return "must be true or false"
+    if kind is int and (isinstance(value, bool) or not isinstance(value, int) or value < 0):
+        return "must be an integer >= 0"
+    return None
+
+
+def parse_fault(text: str) -> tuple[str, int | bool]:
+    """A ``--fault`` option: ``name=value`` (``slip`` alone means ``slip=true``).
+
+    Raises:
+        ValueError: naming the option and the problem.
+    """
+    name, sep, raw = text.partition("=")
+    value: Any = yaml.safe_load(raw) if sep else (True if FAULTS.get(name) is bool else None)
+    problem = fault_problem(name, value)
+    if problem is not None:
+        raise ValueError(f"--fault {text}: {name}: {problem}")
+    return name, value
+
+
+def _scalar(node: yaml.Node) -> Any:
+    """The value ``yaml.safe_load`` gives a scalar node."""
+    return yaml.safe_load(yaml.serialize(node))
+
+
+def _lines(node: yaml.Node, key: str, out: dict[str, int]) -> dict[str, int]:
+    """Every key path under ``node`` -> its line (1-based)."""
+    if isinstance(node, yaml.MappingNode):
+        for k, v in node.value:
+            path = f"{key}.{k.value}" if key else str(k.value)
+            out[path] = k.start_mark.line + 1
+            _lines(v, path, out)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            out[f"{key}[{i}]"] = item.start_mark.line + 1
+            _lines(item, f"{key}[{i}]", out)
+    return out
 
 
 class _Validator:
@@ -105,6 +178,30 @@ class _Validator:
             self.err(node, key, "expected a mapping")
             return None
         return self.items(node)
+
+    def number(
+        self,
+        node: yaml.Node,
+        key: str,
+        bounds: tuple[float, float] | None = None,
+        open_low: bool = False,
+    ) -> None:
+        """A number, within ``bounds`` ([low, high], or (low, high] when ``open_low``)."""
+        v = _scalar(node) if isinstance(node, yaml.ScalarNode) else None
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            ok = False
+        elif bounds is None:
+            ok = True
+        else:
+            low, high = bounds
+            ok = (low < v if open_low else low <= v) and v <= high
+        if not ok:
+            within = (
+                ""
+                if bounds is None
+                else f" in {'(' if open_low else '['}{bounds[0]:g}, {bounds[1]:g}]"
+            )
+            self.err(node, key, f"must be a number{within}")
 
     def unknown(
         self, fields: dict[str, tuple[yaml.Node, yaml.Node]], allowed: set[str], key: str
@@ -166,6 +263,16 @@ class _Validator:
                     )
                 elif not isinstance(pv, yaml.ScalarNode):
                     self.err(pv, f"{key}.params.{name}", "must be a single value")
+                elif name == "at":
+                    self.number(pv, f"{key}.params.at", (0.0, 1.0))
+                elif name == "tolerance":
+                    self.number(pv, f"{key}.params.tolerance", (0.0, 0.5), open_low=True)
+        target = ROUTE_SKILLS.get(str(v.value))
+        given = fields.get("params", (None, None))[1]
+        if target is not None and not (
+            isinstance(given, yaml.MappingNode) and target in self.items(given)
+        ):
+            self.err(node, f"{key}.params.{target}", "required: the member to reach")
         if "remap" in fields:
             remap = self.mapping(fields["remap"][1], f"{key}.remap")
             for name, (_, rv) in (remap or {}).items():
@@ -176,13 +283,15 @@ class _Validator:
         fields = self.mapping(node, "world")
         if fields is None:
             return
-        self.unknown(fields, {"members", "tower", "start"}, "world")
+        self.unknown(fields, {"members", "tower", "start", "faults"}, "world")
         if ("members" in fields) == ("tower" in fields):
             self.err(node, "world", "give either members (a row) or a tower and a start")
             return
         if "tower" in fields:
             self.tower(node, fields)
             return
+        if "faults" in fields:
+            self.err(fields["faults"][0], "world.faults", "faults are for a tower's robot")
         members = fields["members"]
         if not isinstance(members[1], yaml.SequenceNode):
             self.err(node, "world.members", "a list of {member, aoa_deg} is required")
@@ -209,6 +318,22 @@ class _Validator:
         for req in ("member", "at", "angle_deg"):
             if req not in start:
                 self.err(fields["start"][1], f"world.start.{req}", "required")
+        if "at" in start:
+            self.number(start["at"][1], "world.start.at", (0.0, 1.0))
+        if "angle_deg" in start:
+            self.number(start["angle_deg"][1], "world.start.angle_deg")
+        if "faults" in fields:
+            self.faults(fields["faults"][1])
+
+    def faults(self, node: yaml.Node) -> None:
+        for name, (k, v) in (self.mapping(node, "world.faults") or {}).items():
+            problem = (
+                fault_problem(name, _scalar(v))
+                if isinstance(v, yaml.ScalarNode)
+                else "must be a single value"
+            )
+            if problem is not None:
+                self.err(k, f"world.faults.{name}", problem)
 
 
 def load_mission(path: str | Path, skills: dict[str, Callable[..., Any]] | None = None) -> Mission:
@@ -247,14 +372,11 @@ def load_mission(path: str | Path, skills: dict[str, Callable[..., Any]] | None 
         WorldMember(str(m["member"]), float(m["aoa_deg"])) for m in spec.get("members", [])
     )
     start = spec.get("start")
-    try:
-        climb = (
-            None
-            if start is None
-            else ClimbStart(str(start["member"]), float(start["at"]), float(start["angle_deg"]))
-        )
-    except (TypeError, ValueError) as e:
-        raise MissionError([f"{source}: world.start: {e}"]) from None
+    climb = (
+        None
+        if start is None
+        else ClimbStart(str(start["member"]), float(start["at"]), float(start["angle_deg"]))
+    )
     tower = None if "tower" not in spec else str(spec["tower"])
     return Mission(
         str(doc["mission"]),
@@ -264,7 +386,54 @@ def load_mission(path: str | Path, skills: dict[str, Callable[..., Any]] | None 
         source,
         tower,
         climb,
+        dict(spec.get("faults") or {}),
+        _lines(root, "", {}),
     )
+
+
+def route_targets(mission: Mission) -> list[RouteTarget]:
+    """The members the mission names for the robot to reach, in tree order (the ``member``
+    of every climb_to_member, the ``goal`` of every climb_route)."""
+    out: list[RouteTarget] = []
+
+    def walk(node: dict[str, Any], key: str) -> None:
+        for kind in COMPOSITES:
+            if kind in node:
+                for i, child in enumerate(node[kind]["children"]):
+                    walk(child, f"{key}.{kind}.children[{i}]")
+                return
+        skill = str(node["skill"])
+        param = ROUTE_SKILLS.get(skill)
+        params = node.get("params") or {}
+        if param is not None:
+            at = params.get("at")
+            out.append(
+                RouteTarget(
+                    f"{key}.params.{param}",
+                    skill,
+                    str(params[param]),
+                    None if at is None else float(at),
+                )
+            )
+
+    walk(mission.tree, "tree")
+    return out
+
+
+def unknown_members(mission: Mission, members: Collection[str], tower: str) -> list[str]:
+    """One ``FILE:LINE: key: message`` line for each member the mission names (the start,
+    every route target) that ``members`` (the names of the tower ``tower``) lacks."""
+    named = [(t.key, t.member) for t in route_targets(mission)]
+    if mission.start is not None:
+        named.insert(0, ("world.start.member", mission.start.member))
+    problems = []
+    for key, name in named:
+        if name in members:
+            continue
+        close = difflib.get_close_matches(name, members, n=3, cutoff=0.6)
+        hint = f"did you mean {', '.join(close)}?" if close else f"it has {', '.join(members)}"
+        problems.append(mission.problem(key, f"tower {tower!r} has no member {name!r}; {hint}"))
+    return problems
 
 
 class RemapResults(py_trees.behaviour.Behaviour):

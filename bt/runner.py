@@ -1,11 +1,18 @@
-"""Run a mission on the embedded simulator, in simulated time, with a JSONL run log."""
+"""Run a mission on the embedded simulator, in simulated time, with a JSONL run log.
+
+Each log entry is a tick's snapshot: ``tick``, ``time_s``, the nodes whose status
+``changed`` and the ``belief``; on a climbing robot also ``climber`` (``root``, and per
+gripper ``holding`` and ``secure``) whenever it differs from the last one logged, from tick
+0 (the start) on, so that :func:`check_climber_log` can check the safety rule from the log
+alone.
+"""
 
 from __future__ import annotations
 
 import contextlib
 import json
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
@@ -23,7 +30,7 @@ from trusstouch.sim.gripper_description import load_gripper
 from trusstouch.sim.sim_gripper import SimClock, SimGripper, SimMember
 from trusstouch.sim.truss import load_tower
 from trusstouch.skills.catalogue import load_catalogue
-from trusstouch.skills.climber_interface import FreeGripper
+from trusstouch.skills.climber_interface import Climber, FreeGripper
 from trusstouch.skills.model import TactileModel
 
 TICK_S = 0.05
@@ -77,6 +84,50 @@ def jsonl_sink(log: IO[str]) -> Sink:
     return write
 
 
+def read_log(path: Path) -> list[dict[str, Any]]:
+    """The entries of a JSONL run log.
+
+    Raises:
+        ValueError: ``FILE:LINE`` of a line that is not a JSON object.
+    """
+    entries = []
+    for n, line in enumerate(path.read_text().splitlines(), start=1):
+        try:
+            entry = json.loads(line)
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{path}:{n}: not JSON: {e.msg}") from None
+        if not isinstance(entry, dict):
+            raise ValueError(f"{path}:{n}: not a log entry (a JSON object)")
+        entries.append(entry)
+    return entries
+
+
+def check_climber_log(entries: Iterable[dict[str, Any]]) -> list[str]:
+    """The safety rule, from a run log's ``climber`` states alone: in every state a gripper
+    holds, and a gripper stops holding only where, in the state logged before, the other
+    held securely. One line per violation; a log with no climber state is one too."""
+    problems = []
+    last: dict[str, Any] | None = None
+    for entry in entries:
+        state = entry.get("climber")
+        if state is None:
+            continue
+        tick, holding = entry.get("tick"), state["holding"]
+        if not any(holding):
+            problems.append(f"tick {tick}: both grippers open")
+        for g in (0, 1):
+            o = 1 - g
+            if last is None or not last["holding"][g] or holding[g]:
+                continue
+            if not (last["holding"][o] and last["secure"][o]):
+                was = "not secure" if last["holding"][o] else "not holding"
+                problems.append(f"tick {tick}: gripper {g} let go while gripper {o} was {was}")
+        last = state
+    if last is None:
+        problems.append("no climber state in the log (not a climbing robot's run?)")
+    return problems
+
+
 class MissionRun:
     """A mission's tree ticked one step at a time, so that a loop can interleave other work
     (the ground-station link) and pause or abort it. Set up with ``drivers`` (``gripper=``,
@@ -100,7 +151,10 @@ class MissionRun:
         self.tree.setup(clock=clock, model=model, **drivers)
         self.ticks = 0
         self._last: dict[Any, str] = {}
+        self.climber: Climber | None = drivers.get("climber")
+        self._climber_logged: dict[str, Any] | None = None
         self._result: RunResult | None = None
+        self._log()  # tick 0: the climber's state at the start
 
     @property
     def progress(self) -> int:
@@ -135,26 +189,41 @@ class MissionRun:
         assert self._result is not None
         return self._result
 
+    def _climber_state(self) -> dict[str, Any] | None:
+        if self.climber is None:
+            return None
+        state = self.climber.state
+        return {
+            "root": self.climber.root,
+            "holding": list(state.holding),
+            "secure": list(state.secure),
+        }
+
     def _log(self) -> None:
         changed = []
         for node in self.root.iterate():
             status = node.status.value
-            if self._last.get(node.id) != status:
+            if self.ticks and self._last.get(node.id) != status:
                 self._last[node.id] = status
                 changed.append(
                     {"node": node.name, "status": status, "message": node.feedback_message}
                 )
-        if changed:
+        climber = self._climber_state()
+        climber_changed = climber != self._climber_logged
+        if changed or climber_changed:
             entry = {
                 "tick": self.ticks,
                 "time_s": round(self.clock() - self.start, 3),
                 "changed": changed,
                 "belief": _belief_snapshot(py_trees.blackboard.Blackboard()),
             }
+            if climber_changed:
+                entry["climber"] = self._climber_logged = climber
             for sink in self.sinks:
                 sink(entry)
 
     def _finish(self, status: str, reason: str) -> RunResult:
+        self._log()  # what stopping the tree changed (an abort, running out of time)
         storage = py_trees.blackboard.Blackboard.storage
         results = {k: _jsonable(v) for k, v in storage.items() if not k.startswith(NAMESPACE)}
         self.tree.shutdown()
@@ -201,7 +270,11 @@ def run_mission(
 ) -> RunResult:
     """Run the mission against the in-process simulator, in simulated time: a row of
     members for the gripper, or a tower for the climbing robot (``on_climber`` sees the
-    robot before it closes, e.g. to draw its path)."""
+    robot before it closes, e.g. to draw its path). ``faults`` replace the mission's
+    ``world.faults``."""
+    if faults is None:
+        given: dict[str, Any] = dict(mission.faults)
+        faults = ClimberFaults(**given)
     catalogue = load_catalogue()
     clock = SimClock()
 
@@ -245,6 +318,10 @@ def run_mission_over_zenoh(
     def wait() -> None:
         time.sleep(TICK_S / 10)
 
+    if mission.faults:
+        raise ValueError(
+            f"{mission.source}: world.faults are injected by the embedded simulator, not over zenoh"
+        )
     if mission.start is not None:
         with ZenohClimber(robot, connect=connect, tls=tls) as climber:
             drivers = {"climber": climber, "gripper": FreeGripper(climber)}

@@ -207,8 +207,12 @@ def build_parser() -> argparse.ArgumentParser:
     mission = sub.add_parser("mission", help="mission files").add_subparsers(
         dest="command", required=True
     )
-    p = mission.add_parser("validate", help="check a mission file (file, line, key)")
+    p = mission.add_parser("validate", help="check a mission file and its world (file, line, key)")
     p.add_argument("mission", type=Path)
+    p = mission.add_parser(
+        "check-log", help="check the safety rule from a run log's climber states"
+    )
+    p.add_argument("log", type=Path, help="a JSONL run log (mission run --log)")
     p = mission.add_parser("render", help="draw the mission's tree (.dot, .png or .svg)")
     p.add_argument("mission", type=Path)
     p.add_argument("--out", type=Path, required=True)
@@ -217,6 +221,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", type=Path, required=True, help="model file (trusstouch train)")
     p.add_argument("--log", type=Path, help="JSONL run log: changed nodes and belief per tick")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--fault",
+        action="append",
+        metavar="NAME=VALUE",
+        help="inject a fault into the simulated robot's grasps, over the mission's "
+        "world.faults: dead_fsr=PAD, slip, silent, after_grasps=N",
+    )
     p.add_argument(
         "--report",
         type=Path,
@@ -320,6 +331,7 @@ def _run(args: argparse.Namespace) -> int:
 
         return {
             "validate": mission_commands.validate,
+            "check-log": mission_commands.check_log,
             "render": mission_commands.render,
             "run": mission_commands.run,
         }[args.command](args)

@@ -1,24 +1,107 @@
-"""`trusstouch mission ...`: validate, render and run mission files."""
+"""`trusstouch mission ...`: validate, render and run mission files, and check run logs.
+
+The world a mission names is checked here, where the simulator's parts may be loaded
+(``bt`` knows the file, not the tower): :func:`load_checked_mission`.
+"""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
+from pathlib import Path
 from typing import Any
 
-from trusstouch.bt.missions import build_tree, load_mission
+from trusstouch.bt.missions import (
+    Mission,
+    MissionError,
+    build_tree,
+    load_mission,
+    parse_fault,
+    route_targets,
+    unknown_members,
+)
 from trusstouch.cli.serve_commands import tls_files
 
 
+def _pad_problem(index: int) -> str | None:
+    from trusstouch.sim.gripper_description import load_gripper
+
+    pads = load_gripper().pad_names
+    return None if index < len(pads) else f"the gripper's pads are 0..{len(pads) - 1}"
+
+
+def load_checked_mission(path: Path) -> Mission:
+    """The mission file, validated (``bt.missions.load_mission``) and checked against its
+    world: the tower loads, has every member the mission names, and the gripper has the
+    pad a ``dead_fsr`` fault names.
+
+    Raises:
+        MissionError: one ``FILE:LINE: key: message`` line per problem.
+    """
+    from trusstouch.sim.truss import TowerDescriptionError, load_tower
+    from trusstouch.skills.catalogue import load_catalogue
+
+    mission = load_mission(path)
+    if mission.start is None:
+        return mission
+    try:
+        tower = load_tower(load_catalogue(), mission.tower_path())
+    except TowerDescriptionError as e:
+        raise MissionError([mission.problem("world.tower", str(e))]) from None
+    problems = unknown_members(mission, [m.name for m in tower.members], tower.id)
+    pad = mission.faults.get("dead_fsr")
+    why = None if pad is None else _pad_problem(int(pad))
+    if why is not None:
+        problems.append(mission.problem("world.faults.dead_fsr", why))
+    if problems:
+        raise MissionError(problems)
+    return mission
+
+
+def with_cli_faults(mission: Mission, options: list[str] | None) -> Mission:
+    """The mission with ``--fault NAME=VALUE`` options over its ``world.faults``.
+
+    Raises:
+        ValueError: a malformed option, or faults for a mission without a climbing robot.
+    """
+    if not options:
+        return mission
+    given = dict(parse_fault(o) for o in options)
+    if mission.start is None:
+        raise ValueError(f"--fault: {mission.source} has no climbing robot (world.tower)")
+    pad = given.get("dead_fsr")
+    why = None if pad is None else _pad_problem(int(pad))
+    if why is not None:
+        raise ValueError(f"--fault dead_fsr={pad}: {why}")
+    return dataclasses.replace(mission, faults={**mission.faults, **given})
+
+
 def validate(args: argparse.Namespace) -> int:
-    m = load_mission(args.mission)
+    m = load_checked_mission(args.mission)
     tree = build_tree(m)
     nodes = sum(1 for _ in tree.iterate())
-    print(
-        f"{args.mission}: valid mission {m.name!r}, {nodes} behaviours, "
-        f"{len(m.world)} simulated members"
-    )
+    world = f"{len(m.world)} simulated members"
+    if m.start is not None:
+        world = f"tower {m.tower}, {len(route_targets(m))} route members"
+    faults = "".join(f", fault {k}={v}" for k, v in m.faults.items())
+    print(f"{args.mission}: valid mission {m.name!r}, {nodes} behaviours, {world}{faults}")
+    return 0
+
+
+def check_log(args: argparse.Namespace) -> int:
+    """Exit 0 when the log shows the safety rule held, 1 (and each violation) when not."""
+    from trusstouch.bt.runner import check_climber_log, read_log
+
+    entries = read_log(args.log)
+    problems = check_climber_log(entries)
+    for p in problems:
+        print(f"{args.log}: {p}", file=sys.stderr)
+    if problems:
+        return 1
+    states = sum(1 for e in entries if "climber" in e)
+    print(f"{args.log}: the safety rule held over {states} climber states")
     return 0
 
 
@@ -48,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
     from trusstouch.sim.climber import SimClimber
     from trusstouch.skills.catalogue import load_catalogue
 
-    mission = load_mission(args.mission)
+    mission = with_cli_faults(load_checked_mission(args.mission), args.fault)
     if args.report and (mission.start is None or args.driver):
         raise ValueError("--report is for tower missions on the embedded simulator")
     records: list[ClimbRecord] = []

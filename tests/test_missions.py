@@ -3,14 +3,30 @@
 from __future__ import annotations
 
 import json
+import re
 import socket
 import time
+import typing
 from pathlib import Path
 
+import py_trees
 import pytest
 
-from trusstouch.bt.missions import MissionError, build_tree, load_mission, registered_skills
+from trusstouch.bt.missions import (
+    FAULTS,
+    MissionError,
+    build_tree,
+    load_mission,
+    parse_fault,
+    registered_skills,
+    route_targets,
+    unknown_members,
+)
 from trusstouch.cli.main import main
+from trusstouch.cli.mission_commands import load_checked_mission, with_cli_faults
+from trusstouch.sim.climber import ClimberFaults
+from trusstouch.sim.truss import load_tower
+from trusstouch.skills.catalogue import Catalogue
 from trusstouch.skills.dataset import load_dataset
 from trusstouch.skills.model import train_model
 
@@ -42,7 +58,7 @@ def _write(tmp_path: Path, text: str) -> Path:
 def test_example_missions_validate_and_build() -> None:
     assert {"recognise_beam", "move_to_member", "release"} <= set(registered_skills())
     for f in sorted(MISSIONS.glob("*.yaml")):
-        tree = build_tree(load_mission(f))
+        tree = build_tree(load_checked_mission(f))
         assert sum(1 for _ in tree.iterate()) > 5
 
 
@@ -170,3 +186,149 @@ def test_run_publishes_the_snapshots_on_zenoh(small: Path, tmp_path: Path) -> No
         sub.undeclare()
     assert code == 0
     assert received == [json.loads(line) for line in lines]
+
+
+DATA = Path(__file__).resolve().parent / "data"
+TOWER_MISSION = """\
+schema: trusstouch-mission/1
+mission: t
+world:
+  tower: {tower}
+  start: {{member: leg0, at: 0.15, angle_deg: 180}}
+tree:
+  sequence:
+    name: Climb
+    memory: true
+    children:
+      - {{skill: climb_to_member, params: {{member: h1.0, at: 0.2}}}}
+      - {{skill: climb_to_member, params: {{member: d0.0a, at: 0.8}}}}
+"""
+SMALL_TOWER = str(DATA / "small_tower.yaml")
+
+
+@pytest.mark.parametrize(
+    ("edit", "expected"),
+    [
+        (("member: leg0", "member: leg9"), ":5: world.start.member: tower 'small-tower' has no"),
+        (("member: h1.0", "member: h1.9"), ":11: tree.sequence.children[0].params.member: tower"),
+        (("member: d0.0a", "member: dd"), ":12: tree.sequence.children[1].params.member: tower"),
+        ((SMALL_TOWER, "none.yaml"), ":4: world.tower: cannot read tower"),
+        ((SMALL_TOWER, str(DATA / "small_tower_mission.yaml")), ":4: world.tower: "),
+        (("at: 0.15", "at: 1.5"), ":5: world.start.at: must be a number in [0, 1]"),
+        (("at: 0.8", "at: -0.1"), ":12: tree.sequence.children[1].params.at: must be a number"),
+        (("at: 0.8", "at: far"), ":12: tree.sequence.children[1].params.at: must be a number"),
+        (
+            ("{member: d0.0a, at: 0.8}", "{at: 0.8}"),
+            ":12: tree.sequence.children[1].params.member: required",
+        ),
+        (
+            ("  start:", "  faults: {dead_fsr: 3, after_grasp: 4}\n  start:"),
+            ":5: world.faults.after_grasp: unknown fault",
+        ),
+        (
+            ("  start:", "  faults: {slip: 3}\n  start:"),
+            ":5: world.faults.slip: must be true or false",
+        ),
+        (
+            ("  start:", "  faults: {after_grasps: 1.5}\n  start:"),
+            ":5: world.faults.after_grasps: must be an integer",
+        ),
+        (
+            ("  start:", "  faults:\n    dead_fsr: 12\n  start:"),
+            ":6: world.faults.dead_fsr: the gripper's pads are 0..11",
+        ),
+    ],
+)
+def test_validate_checks_the_world(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], edit: tuple[str, str], expected: str
+) -> None:
+    good = _write(tmp_path, TOWER_MISSION.format(tower=SMALL_TOWER))
+    assert main(["mission", "validate", str(good)]) == 0
+    assert "tower " in capsys.readouterr().out
+    text = TOWER_MISSION.format(tower=SMALL_TOWER)
+    assert edit[0] in text
+    bad = _write(tmp_path, text.replace(*edit))
+    assert main(["mission", "validate", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}{expected}" in err, err
+    assert len(err.strip().splitlines()) == 1  # one problem, one line
+
+
+def test_faults_in_the_mission_file_and_on_the_command_line(tmp_path: Path) -> None:
+    text = TOWER_MISSION.format(tower=SMALL_TOWER)
+    path = _write(
+        tmp_path, text.replace("  start:", "  faults: {dead_fsr: 3, after_grasps: 4}\n  start:")
+    )
+    mission = load_checked_mission(path)
+    assert mission.faults == {"dead_fsr": 3, "after_grasps": 4}
+    over = with_cli_faults(mission, ["after_grasps=9", "slip"])
+    assert over.faults == {"dead_fsr": 3, "after_grasps": 9, "slip": True}
+    assert parse_fault("silent=false") == ("silent", False)
+    for bad, why in [
+        ("dead_fsr=x", "dead_fsr: must be an integer >= 0"),
+        ("dead_fsr", "dead_fsr: must be an integer >= 0"),
+        ("after_grasps=-1", "after_grasps: must be an integer >= 0"),
+        ("slip=3", "slip: must be true or false"),
+        ("stuck=1", "stuck: unknown fault"),
+    ]:
+        with pytest.raises(ValueError, match=f"--fault {bad}: {why}"):
+            parse_fault(bad)
+    with pytest.raises(ValueError, match=re.escape("dead_fsr=40: the gripper's pads are 0..11")):
+        with_cli_faults(mission, ["dead_fsr=40"])
+    with pytest.raises(ValueError, match="no climbing robot"):
+        with_cli_faults(load_mission(_write(tmp_path, GOOD)), ["slip"])
+    row = _write(tmp_path, GOOD.replace("world:\n", "world:\n  faults: {slip: true}\n"))
+    with pytest.raises(
+        MissionError, match=re.escape(":4: world.faults: faults are for a tower's robot")
+    ):
+        load_mission(row)
+    # The table the file is checked against is the simulator's fault model.
+    hints = typing.get_type_hints(ClimberFaults)
+    assert set(FAULTS) == set(hints)
+    for name, kind in FAULTS.items():
+        assert kind in (hints[name], *typing.get_args(hints[name]))
+
+
+def _climb_route(
+    name: str, goal: str = "", at: float = 0.5, tolerance: float = 0.25
+) -> py_trees.behaviour.Behaviour:
+    """The signature of the climb_route skill, for the validator (it reads only that)."""
+    return py_trees.behaviours.Success(name)
+
+
+def test_climb_route_goals_and_tolerances_are_checked(tmp_path: Path, catalogue: Catalogue) -> None:
+    skills = {**registered_skills(), "climb_route": _climb_route, "look_at": _look_at}
+    text = TOWER_MISSION.format(tower=SMALL_TOWER) + (
+        "      - {skill: climb_route, params: {goal: h2.1, at: 0.4, tolerance: 0.5}}\n"
+        "      - {skill: look_at, params: {goal: anywhere}}\n"
+    )
+    mission = load_mission(_write(tmp_path, text), skills)
+    names = [m.name for m in load_tower(catalogue, SMALL_TOWER).members]
+    assert unknown_members(mission, names, "small-tower") == []
+    assert [(t.member, t.at) for t in route_targets(mission)] == [
+        ("h1.0", 0.2),
+        ("d0.0a", 0.8),
+        ("h2.1", 0.4),
+    ]
+    lost = load_mission(_write(tmp_path, text.replace("goal: h2.1", "goal: h3.1")), skills)
+    assert unknown_members(lost, names, "small-tower") == [
+        f"{lost.source}:13: tree.sequence.children[2].params.goal: tower 'small-tower' has no "
+        "member 'h3.1'; did you mean h2.1, h1.1?"
+    ]
+    for bad, expected in [
+        ("tolerance: 0.5", "tolerance: 0.7"),
+        ("tolerance: 0.5", "tolerance: 0"),
+        ("at: 0.4", "at: 1.01"),
+        ("goal: h2.1, ", ""),
+    ]:
+        with pytest.raises(MissionError) as e:
+            load_mission(_write(tmp_path, text.replace(bad, expected)), skills)
+        key = expected.split(":")[0] or "goal"
+        assert e.value.problems[0].startswith(
+            f"{tmp_path / 'm.yaml'}:13: tree.sequence.children[2].params.{key}: "
+        ), e.value.problems
+
+
+def _look_at(name: str, goal: str = "") -> py_trees.behaviour.Behaviour:
+    """A skill with a ``goal`` that is not a member: not checked against the tower."""
+    return py_trees.behaviours.Success(name)
