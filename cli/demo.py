@@ -18,7 +18,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from trusstouch.bt.missions import load_mission
+from trusstouch.bt.missions import load_mission, route_targets
 from trusstouch.bt.runner import jsonl_sink, run_mission
 from trusstouch.reports.aoa_convention import aoa_convention_figure
 from trusstouch.reports.dataset_plots import pattern_pair_figure, summed_fsr_figure
@@ -28,7 +28,7 @@ from trusstouch.reports.realism import realism_report
 from trusstouch.reports.tower_report import (
     STEP_HEADER,
     ClimbRecord,
-    step_rows,
+    member_rows,
     write_tower_report,
 )
 from trusstouch.sim.collect import collect
@@ -109,12 +109,18 @@ def run_demo(
             [jsonl_sink(log)],
             on_climber=lambda c: records.append(ClimbRecord.of(c)),
         )
+    route = [(t.member, t.at) for t in route_targets(mission)]
     tower_page = write_tower_report(
-        out_dir / "tower", catalogue, mission.name, run, records[0], time.perf_counter() - t0
+        out_dir / "tower",
+        catalogue,
+        mission.name,
+        run,
+        records[0],
+        time.perf_counter() - t0,
+        route,
     )
     print(f"       {run.status}: {run.reason} ({run.sim_s:.0f} simulated s) -> {tower_page}")
-    steps = list(run.results.get("/climb/steps") or [])
-    tower_rows = step_rows(catalogue, records[0], steps)
+    tower_rows = member_rows(catalogue, records[0], run, route)
     rec_rows = [
         [
             r["mode"],

@@ -168,6 +168,7 @@ def run(args: argparse.Namespace) -> int:
             r,
             records[0],
             time.perf_counter() - started,
+            [(t.member, t.at) for t in route_targets(mission)],
         )
         print(f"report: {page}")
     print(

@@ -16,14 +16,27 @@ td, th { border: 1px solid #bbb; padding: 4px 10px; text-align: right; }
 th { background: #eee; } td:first-child, th:first-child { text-align: left; }
 img { max-width: 100%; border: 1px solid #ddd; margin: 0.5em 0; }
 .warn { color: #a30; font-weight: bold; } .ok { color: #070; font-weight: bold; }
+tr.fail td { background: #fde8e8; color: #a30; font-weight: bold; }
+tr.fail td:last-child { text-align: left; }
 """
+
+
+@dataclass(frozen=True)
+class Row:
+    """A table row set apart by ``css`` (a class of :data:`STYLE`, e.g. ``fail``); its
+    last cell spans the columns the row leaves."""
+
+    cells: Sequence[object]
+    css: str
 
 
 @dataclass
 class Section:
     heading: str
     paragraphs: list[str] = field(default_factory=list)
-    tables: list[tuple[Sequence[str], Sequence[Sequence[object]]]] = field(default_factory=list)
+    tables: list[tuple[Sequence[str], Sequence[Sequence[object] | Row]]] = field(
+        default_factory=list
+    )
     images: list[str] = field(default_factory=list)
     """Paths relative to the report's folder."""
 
@@ -32,6 +45,18 @@ def _cell(v: object) -> str:
     if isinstance(v, float):
         return f"{v:.3f}"
     return html.escape(str(v))
+
+
+def _row(row: Sequence[object] | Row, columns: int) -> str:
+    if not isinstance(row, Row):
+        return "<tr>" + "".join(f"<td>{_cell(c)}</td>" for c in row) + "</tr>"
+    *cells, last = row.cells
+    span = max(1, columns - len(cells))
+    return (
+        f"<tr class='{html.escape(row.css)}'>"
+        + "".join(f"<td>{_cell(c)}</td>" for c in cells)
+        + f"<td colspan='{span}'>{_cell(last)}</td></tr>"
+    )
 
 
 def render(title: str, sections: Sequence[Section]) -> str:
@@ -46,7 +71,7 @@ def render(title: str, sections: Sequence[Section]) -> str:
             out.append(
                 "<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in header) + "</tr>"
             )
-            out += ["<tr>" + "".join(f"<td>{_cell(c)}</td>" for c in r) + "</tr>" for r in rows]
+            out += [_row(r, len(header)) for r in rows]
             out.append("</table>")
         out += [f"<img src='{html.escape(i)}' alt='{html.escape(i)}'>" for i in s.images]
     out.append("</body></html>")

@@ -1,8 +1,14 @@
 """The tower-inspection report: for every member climbed, the truth beside what the robot
-recognised, the path drawn on the tower, and a summary."""
+recognised, the path drawn on the tower, and a summary. When the mission fails, a row for
+the failed step says why, and the part of the route not climbed is drawn dashed.
+
+The route is the members the mission names (``bt.missions.route_targets``), as pairs of
+member name and ``at`` (None: the middle).
+"""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -11,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from trusstouch.reports.figures import new_figure, save_figure
-from trusstouch.reports.html import Section, write_report
+from trusstouch.reports.html import Row, Section, write_report
 from trusstouch.sim.climber import SimClimber
 from trusstouch.sim.truss import Tower
 from trusstouch.skills.catalogue import Catalogue
@@ -31,6 +37,7 @@ STEP_HEADER = (
 )
 """The columns of :func:`step_rows`."""
 KIND_COLOURS = {"l": "#555555", "h": "#2b6cb0", "d": "#9c9c9c"}
+Route = Sequence[tuple[str, float | None]]
 
 
 @dataclass(frozen=True)
@@ -101,8 +108,69 @@ def step_rows(catalogue: Catalogue, record: ClimbRecord, steps: list[dict[str, A
     return rows
 
 
-def path_figure(record: ClimbRecord, path: Path) -> Path:
-    """The tower's members, the route the grippers took (numbered holds) and the arm."""
+def route_reached(route: Route, steps: Sequence[dict[str, Any]]) -> int:
+    """How many of the route's members, in order, the climbed steps reached (the steps may
+    hold intermediate members between them)."""
+    climbed = [s["member"] for s in steps]
+    at = 0
+    for k, (member, _) in enumerate(route):
+        if member not in climbed[at:]:
+            return k
+        at = climbed.index(member, at) + 1
+    return len(route)
+
+
+def failure_row(
+    record: ClimbRecord, result: MissionResult, route: Route, steps: Sequence[dict[str, Any]]
+) -> Row | None:
+    """The failed step (its number, the route member it was for, that member's profile,
+    the reason), set apart; None for a mission that succeeded."""
+    if result.status == "SUCCESS":
+        return None
+    k = route_reached(route, steps)
+    member = route[k][0] if k < len(route) else "?"
+    profiles = {tm.name: tm.member.id for tm in record.tower.members}
+    return Row(
+        [len(steps) + 1, member, profiles.get(member, "?"), f"{result.status}: {result.reason}"],
+        "fail",
+    )
+
+
+def unclimbed_route(
+    record: ClimbRecord, route: Route, steps: Sequence[dict[str, Any]]
+) -> NDArray[np.float64]:
+    """The route not climbed as points: the last hold, then each member not reached at its
+    ``at``; empty when the whole route was climbed."""
+    rest = route[route_reached(route, steps) :]
+    if not rest or not record.holds:
+        return np.empty((0, 3))
+    by_name = {tm.name: tm for tm in record.tower.members}
+    points = [np.asarray(record.holds[-1]["position"], dtype=np.float64)]
+    points += [by_name[m].point(0.5 if t is None else t) for m, t in rest if m in by_name]
+    return np.vstack(points)
+
+
+def member_rows(
+    catalogue: Catalogue,
+    record: ClimbRecord,
+    result: MissionResult,
+    route: Route = (),
+) -> list[Any]:
+    """:func:`step_rows`, and the :func:`failure_row` when the mission failed."""
+    steps: list[dict[str, Any]] = list(result.results.get("/climb/steps") or [])
+    rows = step_rows(catalogue, record, steps)
+    failed = failure_row(record, result, route, steps)
+    return rows if failed is None else [*rows, failed]
+
+
+def path_figure(
+    record: ClimbRecord,
+    path: Path,
+    unclimbed: NDArray[np.float64] | None = None,
+    failed: str | None = None,
+) -> Path:
+    """The tower's members, the route the grippers took (numbered holds), the arm, and
+    the route not climbed (dashed, from the last hold) with the failed member in red."""
     fig = new_figure(7.5, 8.5)
     ax: Any = fig.add_subplot(projection="3d")
     for tm in record.tower.members:
@@ -115,6 +183,21 @@ def path_figure(record: ClimbRecord, path: Path) -> Path:
         ax.plot(*pts.T, color="#d97706", lw=2.5, marker="o", ms=6, label="holds (route)")
         for i, p in enumerate(pts):
             ax.text(*p, f" {i}", color="#b45309", fontsize=9, fontweight="bold")
+    if unclimbed is not None and len(unclimbed) > 1:
+        ax.plot(
+            *unclimbed.T,
+            color="#8a8a8a",
+            lw=2,
+            ls="--",
+            marker="o",
+            mfc="none",
+            ms=6,
+            label="route not climbed",
+        )
+    by_name = {tm.name: tm for tm in record.tower.members}
+    if failed in by_name:
+        seg = np.vstack([by_name[failed].start, by_name[failed].end])
+        ax.plot(*seg.T, color="#dc2626", lw=4, label=f"failed step: {failed}")
     if len(record.arm):
         ax.plot(*record.arm.T, color="#16a34a", lw=4, label="the robot at the end")
     w = max(np.abs(np.vstack([m.start for m in record.tower.members])[:, :2]).max(), 0.5)
@@ -139,12 +222,20 @@ def write_tower_report(
     result: MissionResult,
     record: ClimbRecord,
     wall_s: float,
+    route: Route = (),
 ) -> Path:
-    """Write ``tower.html`` and its figure into ``out_dir``; return the page."""
+    """Write ``tower.html`` and its figure into ``out_dir``; return the page. ``route``:
+    the members the mission names, for "k of N" and the failed step."""
     out_dir.mkdir(parents=True, exist_ok=True)
     steps: list[dict[str, Any]] = list(result.results.get("/climb/steps") or [])
-    rows = step_rows(catalogue, record, steps)
-    fig = path_figure(record, out_dir / "tower_path.png")
+    rows: list[Any] = step_rows(catalogue, record, steps)
+    failed = failure_row(record, result, route, steps)
+    fig = path_figure(
+        record,
+        out_dir / "tower_path.png",
+        unclimbed_route(record, route, steps),
+        None if failed is None else str(failed.cells[1]),
+    )
     correct = sum(1 for r in rows if r[4] == "yes")
     grasps = [int(s["grasps"]) for s in steps]
     summary: list[list[object]] = [
@@ -162,6 +253,11 @@ def write_tower_report(
         ["ticks, each with the safety monitor", result.ticks],
         ["unsafe openings refused by the robot", record.denied],
     ]
+    if route:
+        reached = f"{route_reached(route, steps)} of {len(route)} members"
+        summary.insert(2, ["route members reached", reached])
+    if failed is not None:
+        rows.append(failed)
     return write_report(
         out_dir / "tower.html",
         f"Tower inspection: {mission_name}",
