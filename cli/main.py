@@ -196,6 +196,9 @@ def build_parser() -> argparse.ArgumentParser:
     from trusstouch.cli.design_command import add_design_parser
 
     add_design_parser(sub)
+    from trusstouch.cli.tower_commands import add_tower_parser
+
+    add_tower_parser(sub)
 
     p = sub.add_parser(
         "gcs",
@@ -308,6 +311,8 @@ def _run(args: argparse.Namespace) -> int:
         return 0
     if args.area == "train":
         return _train(args)
+    if args.area == "tower":
+        return int(args.tower_command(args))
     if args.area == "design":
         from trusstouch.cli.design_command import design
 
