@@ -200,6 +200,8 @@ class MissionRun:
         }
 
     def _log(self) -> None:
+        if not self.sinks:
+            return  # nothing to log to: no state queries (a zenoh climber's are round trips)
         changed = []
         for node in self.root.iterate():
             status = node.status.value
