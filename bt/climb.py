@@ -47,7 +47,8 @@ LOOK_AGAIN_CONFIDENCE = 0.999
 """A second look, after the first disagreed with the map, must be surer."""
 
 
-def _climber(name: str, kwargs: dict[str, Any]) -> Climber:
+def climber_of(name: str, kwargs: dict[str, Any]) -> Climber:
+    """The ``climber=`` a behaviour's ``setup()`` was given; a clear error without it."""
     climber = kwargs.get("climber")
     if climber is None:
         raise KeyError(f"{name}: setup() needs climber=... (a Climber driver)")
@@ -63,7 +64,7 @@ class ClimberAction(GripperAction):
 
     def setup(self, **kwargs: Any) -> None:
         super().setup(**kwargs)
-        self.climber = _climber(self.name, kwargs)
+        self.climber = climber_of(self.name, kwargs)
 
     def send(self, gripper: Gripper) -> Request:
         assert self.climber is not None
@@ -75,12 +76,14 @@ class ClimberAction(GripperAction):
 
 
 class MoveFreeGripper(ClimberAction):
-    def __init__(self, name: str, member: str, at: float, timeout_s: float) -> None:
+    def __init__(
+        self, name: str, member: str, at: float, tolerance: float, timeout_s: float
+    ) -> None:
         super().__init__(name, timeout_s)
-        self.member, self.at = member, at
+        self.member, self.at, self.tolerance = member, at, tolerance
 
     def request_from(self, climber: Climber) -> Request:
-        return climber.move_free(self.member, self.at)
+        return climber.move_free(self.member, self.at, self.tolerance)
 
 
 class TransferLoad(ClimberAction):
@@ -114,7 +117,7 @@ class SafetyMonitor(py_trees.behaviour.Behaviour):
         self.bb.register_key("failure", access=Access.WRITE)
 
     def setup(self, **kwargs: Any) -> None:
-        self.climber = _climber(self.name, kwargs)
+        self.climber = climber_of(self.name, kwargs)
 
     def update(self) -> Status:
         assert self.climber is not None
@@ -165,7 +168,7 @@ class NextHoldApproach(RecogniseBeamLeaf):
         self.climber: Climber | None = None
 
     def setup(self, **kwargs: Any) -> None:
-        self.climber = _climber(self.name, kwargs)
+        self.climber = climber_of(self.name, kwargs)
 
     def update(self) -> Status:
         assert self.climber is not None
@@ -188,7 +191,7 @@ class IsMappedMember(RecogniseBeamLeaf):
         self.climber: Climber | None = None
 
     def setup(self, **kwargs: Any) -> None:
-        self.climber = _climber(self.name, kwargs)
+        self.climber = climber_of(self.name, kwargs)
 
     def update(self) -> Status:
         assert self.climber is not None
@@ -274,6 +277,7 @@ def create_climb_to_member(
     name: str = "Climb to member",
     member: str = "",
     at: float = 0.5,
+    tolerance: float = 0.25,
     expect: str | None = None,
     policy: str = "info_gain",
     confidence: float = 0.99,
@@ -281,11 +285,14 @@ def create_climb_to_member(
     timeout_s: float = 30.0,
     seed: int = 0,
 ) -> py_trees.behaviour.Behaviour:
-    """Climb to ``member`` at ``at`` along it (0..1). ``expect`` overrides the profile the
-    climber's map gives the member. When the first look does not find the mapped profile
+    """Climb to ``member`` at ``at`` along it (0..1), or as near as the robot finds a good
+    hold within ``tolerance`` (a fraction of the member's length). ``expect`` overrides the
+    profile the climber's map gives the member. When the first look does not find the mapped profile
     (or fails), the robot opens and looks again, to ``LOOK_AGAIN_CONFIDENCE``."""
     if not member:
         raise ValueError("climb_to_member needs a member to climb to")
+    if not 0.0 <= at <= 1.0 or not 0.0 < tolerance <= 0.5:
+        raise ValueError(f"climb_to_member: at {at} must be in [0, 1], tolerance in (0, 0.5]")
     looks = [
         py_trees.composites.Sequence(
             title,
@@ -313,7 +320,7 @@ def create_climb_to_member(
         memory=True,
         children=[
             StartStep(),
-            MoveFreeGripper("Move the free gripper", member, at, timeout_s),
+            MoveFreeGripper("Move the free gripper", member, at, tolerance, timeout_s),
             py_trees.composites.Selector(
                 "Recognise the mapped member", memory=True, children=looks
             ),

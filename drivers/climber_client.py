@@ -24,7 +24,8 @@ QUERY_TIMEOUT_S = 30.0
 
 
 class ClimberUnavailable(ConnectionError):
-    """The climber node did not answer a query it must answer (state, reachable, map)."""
+    """The climber node did not answer a query it must answer (state, reachable, map,
+    route)."""
 
 
 class ZenohClimber(Closeable):
@@ -79,8 +80,14 @@ class ZenohClimber(Closeable):
     def gripper(self, end: int) -> ZenohGripper:
         return self.ends[end]
 
-    def move_free(self, member: str, t: float) -> ZenohRequest:
-        return self._request("move", {"member": member, "t": t})
+    def move_free(self, member: str, t: float, tolerance: float = 0.25) -> ZenohRequest:
+        return self._request("move", {"member": member, "t": t, "tolerance": tolerance})
+
+    def plan_route(
+        self, goal: str, avoid: Sequence[tuple[str, str]] = ()
+    ) -> list[tuple[str, float]] | None:
+        route = self._query("route", {"goal": goal, "avoid": [list(e) for e in avoid]})["route"]
+        return None if route is None else [(str(m), float(t)) for m, t in route]
 
     def reachable_shifts(self) -> list[float]:
         return [float(s) for s in self._query("reachable")["shifts"]]

@@ -1,6 +1,6 @@
 """The simulated climbing robot as a zenoh node: its two grippers speak the gripper
 protocol as ``end0`` and ``end1``, and the arm answers the climber requests (move the free
-gripper, reachable turns, state, the map). Requests are carried out in simulated time: a
+gripper, reachable turns, state, the map, a route). Requests are carried out in simulated time: a
 reply comes when the motion is done (after its simulated duration with ``real_time``)."""
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from trusstouch.drivers.session import Closeable
 from trusstouch.sim.climber import SimClimber
 from trusstouch.sim.grasp import GraspWorld
 from trusstouch.sim.gripper_description import load_gripper
+from trusstouch.sim.hold_planner import DEFAULT_TOLERANCE
 from trusstouch.sim.sim_gripper import SimClock, SimRequest
 from trusstouch.sim.truss import Tower
 from trusstouch.skills.gripper_interface import RequestState
@@ -82,10 +83,15 @@ class ClimberNode(Closeable):
         c = self.climber
         out: dict[str, Any] = {"ok": True}
         member = str(body.get("member", ""))
-        if "member" in body and member not in c.names:
-            raise ProtocolError("bad_value", f"the tower has no member {member!r}")
+        for key in ("member", "goal"):
+            if key in body and str(body[key]) not in c.names:
+                raise ProtocolError("bad_value", f"the tower has no member {body[key]!r}")
         if op == "move":
-            self.finish(c.move_free(member, float(body["t"])))
+            tolerance = float(body.get("tolerance", DEFAULT_TOLERANCE))
+            self.finish(c.move_free(member, float(body["t"]), tolerance))
+        elif op == "route":
+            avoid = [(str(a), str(b)) for a, b in body.get("avoid", [])]
+            out["route"] = c.plan_route(str(body["goal"]), avoid)
         elif op == "reachable":
             out["shifts"] = c.reachable_shifts()
         elif op == "map":

@@ -17,7 +17,7 @@ from trusstouch.skills.tactile import Observation
 
 OPS = ("grasp", "release", "rotate", "status", "calibrate")
 WORLD_OPS = ("load", "set_aoa", "reset")
-CLIMBER_OPS = ("move", "reachable", "state", "map")
+CLIMBER_OPS = ("move", "reachable", "state", "map", "route")
 MAX_PAYLOAD_BYTES = 64 * 1024
 MAX_SHIFT_DEG = 360.0
 
@@ -82,22 +82,35 @@ def parse_world_request(op: str, payload: bytes | None) -> dict[str, Any]:
 
 
 def parse_climber_request(op: str, payload: bytes | None) -> dict[str, Any]:
-    """Validate a climbing-robot request: move ``{"member", "t"}``, map ``{"member"}``,
-    reachable and state ``{}`` (members are checked against the node's tower)."""
+    """Validate a climbing-robot request: move ``{"member", "t", "tolerance"?}``, map
+    ``{"member"}``, route ``{"goal", "avoid"?}``, reachable and state ``{}`` (members are
+    checked against the node's tower)."""
     if op not in CLIMBER_OPS:
         raise ProtocolError(
             "unknown_op", f"unknown climber operation {op!r}; known: {list(CLIMBER_OPS)}"
         )
     body = json_object(payload)
-    allowed = {"move": {"member", "t"}, "map": {"member"}}.get(op, set())
-    if set(body) != allowed:
-        raise ProtocolError("bad_payload", f"{op} takes {sorted(allowed)}, got {sorted(body)}")
-    if "member" in body and not isinstance(body["member"], str):
-        raise ProtocolError("bad_value", "member must be a name")
+    required = {"move": {"member", "t"}, "map": {"member"}, "route": {"goal"}}.get(op, set())
+    optional = {"move": {"tolerance"}, "route": {"avoid"}}.get(op, set())
+    if not required <= set(body) <= required | optional:
+        takes = sorted(required) + [f"{k} (optional)" for k in sorted(optional)]
+        raise ProtocolError("bad_payload", f"{op} takes {takes}, got {sorted(body)}")
+    for key in ("member", "goal"):
+        if key in body and not isinstance(body[key], str):
+            raise ProtocolError("bad_value", f"{key} must be a name")
     if op == "move":
         t = _number(body, "t", 1.0)
         if t < 0.0:
             raise ProtocolError("bad_value", "t must lie in 0..1 along the member")
+        if "tolerance" in body and not 0.0 <= _number(body, "tolerance", 0.5) <= 0.5:
+            raise ProtocolError("bad_value", "tolerance must lie in 0..0.5 of the member")
+    if op == "route":
+        avoid = body.get("avoid", [])
+        if not isinstance(avoid, list) or not all(
+            isinstance(e, list) and len(e) == 2 and all(isinstance(n, str) for n in e)
+            for e in avoid
+        ):
+            raise ProtocolError("bad_value", "avoid must be a list of [member, member] steps")
     return body
 
 

@@ -68,6 +68,26 @@ three or more apart along the chain (nearer ones meet only at their joint housin
 GRIPPER_CAPSULES = tuple((x, -0.075, 0.015, 0.025) for x in (-0.055, 0.0, 0.055))
 """A gripper as three capsules along its approach (across offset, from, to, radius): they
 fill the 160 x 140 x 50 mm envelope of its fingers and housing."""
+_GRIPPER_ENDS = np.asarray([[(x, y0, 0.0), (x, y1, 0.0)] for x, y0, y1, _ in GRIPPER_CAPSULES])
+_CAPSULE_GROUP = np.asarray([0] * 3 + list(range(1, N_JOINTS)) + [N_JOINTS] * 3)
+"""Which group each capsule is of: 0 the root gripper, 1-6 the arm links, 7 the tip's."""
+_PAIR_A, _PAIR_B = (
+    np.asarray(side)
+    for side in zip(
+        *(
+            (a, b)
+            for a in range(len(_CAPSULE_GROUP))
+            for b in range(len(_CAPSULE_GROUP))
+            if (int(_CAPSULE_GROUP[a]), int(_CAPSULE_GROUP[b])) in SELF_PAIRS
+        ),
+        strict=True,
+    )
+)
+_GROUP_NAMES = (
+    "the holding gripper",
+    *(f"arm link {k}" for k in range(1, N_JOINTS)),
+    "the free gripper",
+)
 
 
 @dataclass(frozen=True)
@@ -93,6 +113,10 @@ class Arm:
         self.body, self.probe = self._build()
         self.q = np.zeros(N_JOINTS)
         self.root = Pose(np.zeros(3), np.eye(3))
+        grippers = [c[3] for c in GRIPPER_CAPSULES]
+        self._radii = np.asarray(
+            [*grippers, *[self.geometry.link_half_m] * (N_JOINTS - 1), *grippers]
+        )
         """Where the root gripper holds (its palm frame)."""
 
     def _build(self) -> tuple[int, int]:
@@ -342,41 +366,33 @@ class Arm:
                     return f"{_link_name(link)} hits {self.truss.tower.members[j].name}"
         return self._self_hit()
 
-    def _capsules(self) -> list[list[tuple[Vec, Vec, float]]]:
-        """The robot as groups of capsules (segment ends, radius) along the chain: the root
-        gripper, the six arm links between the joints, the tip gripper. (Bullet does not
-        measure a body against itself, so the arm's folding is checked here.)"""
+    def _capsules(self) -> tuple[Vec, Vec]:
+        """The robot as capsules along the chain (segment ends n x 2 x 3, radii n): the root
+        gripper's three, the six arm links between the joints, the tip gripper's three.
+        (Bullet does not measure a body against itself, so the arm's folding is checked
+        here.)"""
         cl = self.client
-        p = self.joint_positions()
         pos, orn = pb.getBasePositionAndOrientation(self.body, physicsClientId=cl)
-        tip = pb.getLinkState(self.body, TIP, computeForwardKinematics=True, physicsClientId=cl)
-        grippers = []
-        for origin, quat in ((pos, orn), (tip[4], tip[5])):
+        states = pb.getLinkStates(
+            self.body, list(range(TIP + 1)), computeForwardKinematics=True, physicsClientId=cl
+        )
+        joints = np.asarray([s[4] for s in states], dtype=np.float64)
+        ends = []
+        for origin, quat in ((pos, orn), (states[TIP][4], states[TIP][5])):
             rot = np.asarray(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)
-            o = np.asarray(origin)
-            grippers.append(
-                [
-                    (o + rot @ np.array([x, y0, 0.0]), o + rot @ np.array([x, y1, 0.0]), r)
-                    for x, y0, y1, r in GRIPPER_CAPSULES
-                ]
-            )
-        links = [[(p[k], p[k + 1], self.geometry.link_half_m)] for k in range(1, N_JOINTS)]
-        return [grippers[0], *links, grippers[1]]
+            ends.append(np.asarray(origin) + _GRIPPER_ENDS @ rot.T)
+        links = np.stack([joints[: N_JOINTS - 1], joints[1:N_JOINTS]], axis=1)
+        return np.concatenate([ends[0], links, ends[1]]), self._radii
 
     def _self_hit(self) -> str | None:
-        groups = self._capsules()
-        names = [
-            "the holding gripper",
-            *(f"arm link {k}" for k in range(1, N_JOINTS)),
-            "the free gripper",
-        ]
-        pairs = [(i, j, a, b) for i, j in SELF_PAIRS for a in groups[i] for b in groups[j]]
-        ends = np.asarray([[a[0], a[1], b[0], b[1]] for _, _, a, b in pairs])
-        reach = np.asarray([a[2] + b[2] for _, _, a, b in pairs])
-        hit = np.flatnonzero(_segment_distances(*ends.transpose(1, 0, 2)) < reach)
+        ends, radii = self._capsules()
+        a, b = ends[_PAIR_A], ends[_PAIR_B]
+        gap = _segment_distances(a[:, 0], a[:, 1], b[:, 0], b[:, 1])
+        hit = np.flatnonzero(gap < radii[_PAIR_A] + radii[_PAIR_B])
         if hit.size:
-            i, j = pairs[int(hit[0])][:2]
-            return f"{names[i]} hits {names[j]}"
+            k = int(hit[0])
+            i, j = _CAPSULE_GROUP[_PAIR_A[k]], _CAPSULE_GROUP[_PAIR_B[k]]
+            return f"{_GROUP_NAMES[i]} hits {_GROUP_NAMES[j]}"
         return None
 
     def path_collision(

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +31,7 @@ from trusstouch.sim.hold_planner import (
 )
 from trusstouch.sim.secure_rates import SecureRates
 from trusstouch.sim.sim_gripper import RELEASE_S, SimRequest
+from trusstouch.sim.tower_graph import member_graph, shortest_route
 from trusstouch.sim.truss import Tower, TrussMember, TrussWorld
 from trusstouch.skills.catalogue import wrap_aoa
 from trusstouch.skills.climbing_safety import ClimbState, secure_grasp
@@ -96,9 +97,12 @@ class SimClimber:
         self.faults = faults or ClimberFaults()
         self.truss = TrussWorld(tower)
         self.arm = Arm(self.truss, geometry)
-        self.planner = HoldPlanner(
-            tower, self.arm, grasp_world.gripper, SecureRates(grasp_world), seed, planner
-        )
+        rates = SecureRates(grasp_world)
+        for profile in {m.member.id: m.member for m in tower.members}.values():
+            rates.table(profile)  # measured once, before the climb (cached per process)
+        self.planner = HoldPlanner(tower, self.arm, grasp_world.gripper, rates, seed, planner)
+        self.graph = member_graph(tower, geometry=geometry)
+        """The robot's map of the tower for route planning."""
         self._root = 0
         self._holding = [True, False]
         self._secure = [True, False]
@@ -169,6 +173,20 @@ class SimClimber:
         if here is None:
             return []
         return sorted(float(wrap_aoa(a - here.angle_deg)) for a in self._reachable_ring().route)
+
+    def plan_route(
+        self, goal: str, avoid: Sequence[tuple[str, str]] = ()
+    ) -> list[tuple[str, float]] | None:
+        here = self.names[self._at(self._root).member]
+        route = shortest_route(self.graph, here, goal, banned_edges=avoid)
+        if route is None:
+            return None
+        holds = [(here, self._at(self._root).t)]
+        for k in range(1, len(route)):
+            arrive = self.graph[route[k - 1]][route[k]].t_to
+            leave = self.graph[route[k]][route[k + 1]].t_from if k + 1 < len(route) else arrive
+            holds.append((route[k], round(float(np.clip((arrive + leave) / 2, 0.15, 0.85)), 3)))
+        return holds
 
     # Planning, through the hold planner.
     def _index(self, name: str) -> int:

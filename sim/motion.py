@@ -22,7 +22,7 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
-from trusstouch.sim.arm import PATH_STEP_RAD, Arm, Vec
+from trusstouch.sim.arm import PATH_STEP_RAD, Arm, Pose, Vec
 
 log = logging.getLogger(__name__)
 
@@ -49,6 +49,19 @@ ou.setLogLevel(ou.LOG_WARN)
 
 
 @dataclass(frozen=True)
+class Search:
+    """A query the straight line did not solve, kept for diagnostics and benchmarks."""
+
+    root: Pose
+    q0: Vec
+    q1: Vec
+    allowed: frozenset[tuple[int, int]]
+    solved: bool
+    checks: int
+    wall_s: float
+
+
+@dataclass(frozen=True)
 class MotionResult:
     """A planned joint path (the waypoints after the start, ending at the goal), or None,
     with what the search cost."""
@@ -67,6 +80,8 @@ class JointPlanner:
         if planner not in PLANNERS:
             raise ValueError(f"unknown planner {planner!r}; known: {sorted(PLANNERS)}")
         self.arm, self.planner, self.budget = arm, planner, budget
+        self.searches: list[Search] = []
+        """Every query that needed a search, in order."""
 
     def plan(self, q0: Vec, q1: Vec, allowed: set[tuple[int, int]], seed: int = 0) -> MotionResult:
         """A path q0 -> q1 touching nothing but ``allowed``: the straight line when it is
@@ -90,6 +105,11 @@ class JointPlanner:
             log.debug("OMPL's path grazes the truss between its checks; searching again")
             path = None
         wall = time.perf_counter() - t0
+        self.searches.append(
+            Search(
+                arm.root, q0.copy(), q1.copy(), frozenset(allowed), path is not None, spent, wall
+            )
+        )
         return MotionResult(None if path is None else path[1:], spent, wall)
 
     def _search(

@@ -8,6 +8,7 @@ gripper is free now.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Protocol
 
 from trusstouch.skills.climbing_safety import ClimbState
@@ -29,9 +30,18 @@ class Climber(Protocol):
         """The gripper at ``end``. Opening the root is refused unless the other is secure."""
         ...
 
-    def move_free(self, member: str, t: float) -> Request:
-        """Move the open free gripper to ``member`` at ``t`` along it, at an approach the arm
-        reaches without touching the truss."""
+    def move_free(self, member: str, t: float, tolerance: float = 0.25) -> Request:
+        """Move the open free gripper to a hold on ``member`` within ``tolerance`` (a
+        fraction of its length) of ``t`` along it, at an approach the arm reaches without
+        touching the truss and from which the next step can start."""
+        ...
+
+    def plan_route(
+        self, goal: str, avoid: Sequence[tuple[str, str]] = ()
+    ) -> list[tuple[str, float]] | None:
+        """The holds (member, t) from the member the robot holds now (first) to ``goal``
+        (last) on the tower's map, quickest first, never taking a step in ``avoid``; None
+        when there is no such route."""
         ...
 
     def reachable_shifts(self) -> list[float]:

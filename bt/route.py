@@ -1,0 +1,197 @@
+"""The Climb-route skill: name only the goal member and let the robot find the way.
+
+    Climb route to <goal>  (a decorator whose child is swapped as the climb goes on)
+    └── Plan the route  |  Climb to <next member>  |  Open and replan
+
+The route is planned on the climber's map of the tower (the quickest chain of members each
+reachable from the last). Every member on it is climbed with the Climb-to-member subtree,
+so every intermediate member is recognised, held securely and checked against the map
+before the load moves onto it; the safety rule is the same. When a step fails, the robot
+still hangs where it was: the free gripper is opened, the same member is tried once more
+at another hold (a wider tolerance), and then the step is avoided and the route planned
+again from where the robot is, up to ``replans`` times before the skill fails.
+
+The route taken (each planned route, each failed step and why) is kept under
+``/climb/route`` for the log and the report.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import py_trees
+from py_trees.common import Access, Status
+
+from trusstouch.bt.behaviours import Release
+from trusstouch.bt.climb import CLIMB, climber_of, create_climb_to_member
+from trusstouch.skills.climber_interface import Climber
+
+log = logging.getLogger(__name__)
+
+SAFETY = "safety invariant"
+"""A failure of the safety monitor ends the route at once: nothing is retried after it."""
+WIDER_TOLERANCE = 0.45
+"""The second try at a member that failed: a hold anywhere but its very ends."""
+
+
+class _PlanRoute(py_trees.behaviour.Behaviour):
+    """Stands in as the child while the route is planned (instantly, in ``update``)."""
+
+    def update(self) -> Status:
+        return Status.SUCCESS
+
+
+class ClimbRoute(py_trees.decorators.Decorator):
+    """Climb to ``goal`` through whichever members the route takes (see the module)."""
+
+    def __init__(
+        self,
+        name: str,
+        goal: str,
+        at: float | None,
+        tolerance: float,
+        replans: int,
+        step: dict[str, Any],
+    ) -> None:
+        super().__init__(name=name, child=_PlanRoute("Plan the route"))
+        self.goal, self.at, self.tolerance, self.replans = goal, at, tolerance, replans
+        self.step = step
+        self.bb = self.attach_blackboard_client(name=name, namespace=CLIMB)
+        for key in ("route", "failure"):
+            self.bb.register_key(key, access=Access.WRITE)
+        self.climber: Climber | None = None
+        self.kwargs: dict[str, Any] = {}
+
+    def setup(self, **kwargs: Any) -> None:
+        self.climber = climber_of(self.name, kwargs)
+        self.kwargs = kwargs
+
+    def initialise(self) -> None:
+        self.avoid: list[tuple[str, str]] = []
+        self.failed: list[dict[str, str]] = []
+        self.planned: list[list[str]] = []
+        self.remaining: list[tuple[str, float]] = []
+        self.here: str | None = None
+        self.tries: dict[str, int] = {}
+        self.target: str | None = None
+        self._swap(_PlanRoute("Plan the route"))
+
+    def _swap(self, child: py_trees.behaviour.Behaviour) -> None:
+        """Put ``child`` in as the decorated subtree (set up like the rest of the tree)."""
+        for node in child.iterate():
+            node.setup(**self.kwargs)
+        child.parent = self
+        self.decorated = child
+        self.children = [child]
+
+    def _publish(self) -> None:
+        self.bb.route = {
+            "goal": self.goal,
+            "planned": self.planned,
+            "failed": self.failed,
+        }
+
+    def _plan(self) -> Status:
+        assert self.climber is not None
+        route = self.climber.plan_route(self.goal, self.avoid)
+        if route is None:
+            why = f"no route to {self.goal} on the map"
+            if self.failed:
+                why += f" after {len(self.failed)} failed steps (last: {self.failed[-1]['reason']})"
+            self.bb.failure = why
+            self.feedback_message = why
+            self._publish()
+            return Status.FAILURE
+        self.here = route[0][0]
+        self.remaining = route[1:]
+        self.planned.append([m for m, _ in route])
+        self._publish()
+        log.info("%s: route %s", self.name, " -> ".join(m for m, _ in route))
+        if not self.remaining:
+            self.feedback_message = f"at {self.goal}"
+            return Status.SUCCESS
+        return self._next()
+
+    def _next(self) -> Status:
+        member, t = self.remaining.pop(0)
+        if member == self.goal and self.at is not None:
+            t = self.at
+        tries = self.tries.get(member, 0)
+        tolerance = self.tolerance if tries == 0 else WIDER_TOLERANCE
+        self.target = member
+        self._swap(
+            create_climb_to_member(
+                f"Climb to {member}",
+                member=member,
+                at=t,
+                tolerance=tolerance,
+                seed=int(self.step.get("seed", 0)) + tries,
+                **{k: v for k, v in self.step.items() if k != "seed"},
+            )
+        )
+        self.feedback_message = f"climbing to {member} (route to {self.goal})"
+        return Status.RUNNING
+
+    def update(self) -> Status:
+        child = self.decorated
+        if child.status is Status.RUNNING:
+            return Status.RUNNING
+        if isinstance(child, _PlanRoute):
+            return self._plan()
+        if self.target is None:  # the opening after a failed step is done: replan
+            return self._plan()
+        member = self.target
+        if child.status is Status.SUCCESS:
+            self.here = member
+            if member == self.goal:
+                self.feedback_message = f"at {self.goal}"
+                self._publish()
+                return Status.SUCCESS
+            return self._next()
+        reason = str(py_trees.blackboard.Blackboard.storage.get(f"{CLIMB}/failure", "failed"))
+        self.failed.append({"from": self.here or "", "member": member, "reason": reason})
+        self.tries[member] = self.tries.get(member, 0) + 1
+        if reason.startswith(SAFETY) or len(self.failed) > self.replans:
+            self.bb.failure = f"{reason} (route to {self.goal}: {len(self.failed)} failed steps)"
+            self.feedback_message = self.bb.failure
+            self._publish()
+            return Status.FAILURE
+        if self.tries[member] >= 2 and self.here is not None:
+            self.avoid.append((self.here, member))
+        log.info("%s: %s failed (%s); opening and replanning", self.name, member, reason)
+        self.target = None
+        self._swap(Release("Open to replan", timeout_s=float(self.step.get("timeout_s", 30.0))))
+        self.feedback_message = f"{member} failed: replanning"
+        return Status.RUNNING
+
+
+def create_climb_route(
+    name: str = "Climb route",
+    goal: str = "",
+    at: float | None = None,
+    tolerance: float = 0.25,
+    replans: int = 4,
+    policy: str = "info_gain",
+    confidence: float = 0.99,
+    budget: int = 8,
+    timeout_s: float = 30.0,
+    seed: int = 0,
+) -> py_trees.behaviour.Behaviour:
+    """Climb to ``goal`` (at ``at`` along it, default the route's choice) by a route the
+    robot plans; every member on the way is climbed as by ``climb_to_member`` with the
+    given recognition parameters."""
+    if not goal:
+        raise ValueError("climb_route needs a goal member")
+    if at is not None and not 0.0 <= at <= 1.0:
+        raise ValueError(f"climb_route: at {at} must be in [0, 1]")
+    if not 0.0 < tolerance <= 0.5 or replans < 0:
+        raise ValueError("climb_route: tolerance must be in (0, 0.5] and replans >= 0")
+    step = {
+        "policy": policy,
+        "confidence": confidence,
+        "budget": budget,
+        "timeout_s": timeout_s,
+        "seed": seed,
+    }
+    return ClimbRoute(name, goal, at, tolerance, replans, step)
