@@ -25,6 +25,7 @@ from trusstouch.sim.arm import CLEARANCE_M, Arm
 from trusstouch.sim.climber import SimClimber
 from trusstouch.sim.grasp import GraspWorld
 from trusstouch.sim.gripper_description import load_gripper
+from trusstouch.sim.hold_planner import Placement
 from trusstouch.sim.sim_gripper import SimClock
 from trusstouch.sim.truss import load_tower
 from trusstouch.skills.catalogue import load_catalogue
@@ -62,7 +63,9 @@ def main() -> None:
     with GraspWorld(load_gripper()) as world:
         s = mission.start
         climber = SimClimber(tower, world, SimClock(), (s.member, s.at, s.angle_deg))
-        arm, allowed = climber.arm, climber._allowed(None)
+        root = climber.at[climber.root]
+        assert root is not None
+        arm, allowed = climber.arm, climber.planner.allowed(root, None)
         rng = np.random.default_rng(0)
         poses = [rng.uniform(-arm.limits, arm.limits) for _ in range(200)]
         it = iter(poses * 10)
@@ -73,7 +76,7 @@ def main() -> None:
             f"collision query of one pose: broadphase {broad * 1e3:.3f} ms, every member "
             f"{full * 1e3:.3f} ms ({full / broad:.1f}x)"
         )
-        target = climber.pose(4, 0.3, 90.0)
+        target = climber.planner.pose(Placement(4, 0.3, 90.0))
         ik = timed(lambda: arm.solutions(target, arm.q, allowed), 20)
         print(f"inverse kinematics, 8 seeded starts with collision checks: {ik * 1e3:.1f} ms")
         climber.close()

@@ -77,13 +77,19 @@ class ClimberAction(GripperAction):
 
 class MoveFreeGripper(ClimberAction):
     def __init__(
-        self, name: str, member: str, at: float, tolerance: float, timeout_s: float
+        self,
+        name: str,
+        member: str,
+        at: float,
+        tolerance: float,
+        then: tuple[str, float] | None,
+        timeout_s: float,
     ) -> None:
         super().__init__(name, timeout_s)
-        self.member, self.at, self.tolerance = member, at, tolerance
+        self.member, self.at, self.tolerance, self.then = member, at, tolerance, then
 
     def request_from(self, climber: Climber) -> Request:
-        return climber.move_free(self.member, self.at, self.tolerance)
+        return climber.move_free(self.member, self.at, self.tolerance, self.then)
 
 
 class TransferLoad(ClimberAction):
@@ -278,6 +284,8 @@ def create_climb_to_member(
     member: str = "",
     at: float = 0.5,
     tolerance: float = 0.25,
+    then: str | None = None,
+    then_at: float = 0.5,
     expect: str | None = None,
     policy: str = "info_gain",
     confidence: float = 0.99,
@@ -286,9 +294,12 @@ def create_climb_to_member(
     seed: int = 0,
 ) -> py_trees.behaviour.Behaviour:
     """Climb to ``member`` at ``at`` along it (0..1), or as near as the robot finds a good
-    hold within ``tolerance`` (a fraction of the member's length). ``expect`` overrides the
-    profile the climber's map gives the member. When the first look does not find the mapped profile
-    (or fails), the robot opens and looks again, to ``LOOK_AGAIN_CONFIDENCE``."""
+    hold within ``tolerance`` (a fraction of the member's length). ``then`` (at
+    ``then_at``) names the member the route goes to next: the hold is chosen so that that
+    step can start from it (in a mission, a ``climb_to_member`` followed by another in the
+    same sequence looks ahead to it). ``expect`` overrides the profile the climber's map
+    gives the member. When the first look does not find the mapped profile (or fails), the
+    robot opens and looks again, to ``LOOK_AGAIN_CONFIDENCE``."""
     if not member:
         raise ValueError("climb_to_member needs a member to climb to")
     if not 0.0 <= at <= 1.0 or not 0.0 < tolerance <= 0.5:
@@ -320,7 +331,14 @@ def create_climb_to_member(
         memory=True,
         children=[
             StartStep(),
-            MoveFreeGripper("Move the free gripper", member, at, tolerance, timeout_s),
+            MoveFreeGripper(
+                "Move the free gripper",
+                member,
+                at,
+                tolerance,
+                None if then is None else (then, then_at),
+                timeout_s,
+            ),
             py_trees.composites.Selector(
                 "Recognise the mapped member", memory=True, children=looks
             ),

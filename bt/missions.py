@@ -454,6 +454,22 @@ class RemapResults(py_trees.behaviour.Behaviour):
         return Status.SUCCESS
 
 
+def _looking_ahead(node: dict[str, Any], after: dict[str, Any]) -> dict[str, Any]:
+    """A ``climb_to_member`` followed in its sequence by another looks ahead to it: it is
+    given ``then`` (and ``then_at``) unless the mission gives them."""
+    params = node.get("params") or {}
+    following = after.get("params") or {}
+    if (
+        node.get("skill") != "climb_to_member"
+        or after.get("skill") != "climb_to_member"
+        or "then" in params
+        or "member" not in following
+    ):
+        return node
+    ahead = {"then": following["member"], "then_at": following.get("at", 0.5)}
+    return {**node, "params": {**params, **ahead}}
+
+
 def build_tree(
     mission: Mission, skills: dict[str, Callable[..., Any]] | None = None
 ) -> py_trees.behaviour.Behaviour:
@@ -469,9 +485,11 @@ def build_tree(
             if kind in node:
                 body = node[kind]
                 name = str(body.get("name", f"{kind} {next(counter)}"))
-                return cls(
-                    name, memory=bool(body["memory"]), children=[build(c) for c in body["children"]]
-                )
+                children = body["children"]
+                if kind == "sequence":
+                    nexts = [*children[1:], {}]
+                    children = [_looking_ahead(c, n) for c, n in zip(children, nexts, strict=True)]
+                return cls(name, memory=bool(body["memory"]), children=[build(c) for c in children])
         skill = str(node["skill"])
         name = str(node.get("name", skill))
         behaviour: py_trees.behaviour.Behaviour = skills[skill](

@@ -120,12 +120,15 @@ class ClimbRoute(py_trees.decorators.Decorator):
         tries = self.tries.get(member, 0)
         tolerance = self.tolerance if tries == 0 else WIDER_TOLERANCE
         self.target = member
+        then = self.remaining[0] if self.remaining else (None, 0.5)
         self._swap(
             create_climb_to_member(
                 f"Climb to {member}",
                 member=member,
                 at=t,
                 tolerance=tolerance,
+                then=then[0],
+                then_at=then[1],
                 seed=int(self.step.get("seed", 0)) + tries,
                 **{k: v for k, v in self.step.items() if k != "seed"},
             )

@@ -80,8 +80,17 @@ class ZenohClimber(Closeable):
     def gripper(self, end: int) -> ZenohGripper:
         return self.ends[end]
 
-    def move_free(self, member: str, t: float, tolerance: float = 0.25) -> ZenohRequest:
-        return self._request("move", {"member": member, "t": t, "tolerance": tolerance})
+    def move_free(
+        self,
+        member: str,
+        t: float,
+        tolerance: float = 0.25,
+        then: tuple[str, float] | None = None,
+    ) -> ZenohRequest:
+        body: dict[str, Any] = {"member": member, "t": t, "tolerance": tolerance}
+        if then is not None:
+            body["then"] = [then[0], then[1]]
+        return self._request("move", body)
 
     def plan_route(
         self, goal: str, avoid: Sequence[tuple[str, str]] = ()

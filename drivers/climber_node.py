@@ -88,7 +88,9 @@ class ClimberNode(Closeable):
                 raise ProtocolError("bad_value", f"the tower has no member {body[key]!r}")
         if op == "move":
             tolerance = float(body.get("tolerance", DEFAULT_TOLERANCE))
-            self.finish(c.move_free(member, float(body["t"]), tolerance))
+            then = body.get("then")
+            ahead = None if then is None else (str(then[0]), float(then[1]))
+            self.finish(c.move_free(member, float(body["t"]), tolerance, ahead))
         elif op == "route":
             avoid = [(str(a), str(b)) for a, b in body.get("avoid", [])]
             out["route"] = c.plan_route(str(body["goal"]), avoid)

@@ -82,7 +82,8 @@ def parse_world_request(op: str, payload: bytes | None) -> dict[str, Any]:
 
 
 def parse_climber_request(op: str, payload: bytes | None) -> dict[str, Any]:
-    """Validate a climbing-robot request: move ``{"member", "t", "tolerance"?}``, map
+    """Validate a climbing-robot request: move ``{"member", "t", "tolerance"?, "then"?}``,
+    map
     ``{"member"}``, route ``{"goal", "avoid"?}``, reachable and state ``{}`` (members are
     checked against the node's tower)."""
     if op not in CLIMBER_OPS:
@@ -91,7 +92,7 @@ def parse_climber_request(op: str, payload: bytes | None) -> dict[str, Any]:
         )
     body = json_object(payload)
     required = {"move": {"member", "t"}, "map": {"member"}, "route": {"goal"}}.get(op, set())
-    optional = {"move": {"tolerance"}, "route": {"avoid"}}.get(op, set())
+    optional = {"move": {"tolerance", "then"}, "route": {"avoid"}}.get(op, set())
     if not required <= set(body) <= required | optional:
         takes = sorted(required) + [f"{k} (optional)" for k in sorted(optional)]
         raise ProtocolError("bad_payload", f"{op} takes {takes}, got {sorted(body)}")
@@ -104,6 +105,15 @@ def parse_climber_request(op: str, payload: bytes | None) -> dict[str, Any]:
             raise ProtocolError("bad_value", "t must lie in 0..1 along the member")
         if "tolerance" in body and not 0.0 <= _number(body, "tolerance", 0.5) <= 0.5:
             raise ProtocolError("bad_value", "tolerance must lie in 0..0.5 of the member")
+        then = body.get("then")
+        if then is not None and not (
+            isinstance(then, list)
+            and len(then) == 2
+            and isinstance(then[0], str)
+            and isinstance(then[1], int | float)
+            and 0.0 <= float(then[1]) <= 1.0
+        ):
+            raise ProtocolError("bad_value", "then must be [member, t] with t in 0..1")
     if op == "route":
         avoid = body.get("avoid", [])
         if not isinstance(avoid, list) or not all(

@@ -31,7 +31,7 @@ from trusstouch.sim.hold_planner import (
 )
 from trusstouch.sim.secure_rates import SecureRates
 from trusstouch.sim.sim_gripper import RELEASE_S, SimRequest
-from trusstouch.sim.tower_graph import member_graph, shortest_route
+from trusstouch.sim.tower_graph import hold_route
 from trusstouch.sim.truss import Tower, TrussMember, TrussWorld
 from trusstouch.skills.catalogue import wrap_aoa
 from trusstouch.skills.climbing_safety import ClimbState, secure_grasp
@@ -101,8 +101,6 @@ class SimClimber:
         for profile in {m.member.id: m.member for m in tower.members}.values():
             rates.table(profile)  # measured once, before the climb (cached per process)
         self.planner = HoldPlanner(tower, self.arm, grasp_world.gripper, rates, seed, planner)
-        self.graph = member_graph(tower, geometry=geometry)
-        """The robot's map of the tower for route planning."""
         self._root = 0
         self._holding = [True, False]
         self._secure = [True, False]
@@ -113,6 +111,8 @@ class SimClimber:
         self.denied = 0
         self.plans: list[PlanRecord] = []
         self._ring: Ring | None = None
+        self._then: tuple[int, float] | None = None
+        """The step after the free gripper's, which its turns must leave reachable."""
         self.arm.set_root(self.planner.pose(self._at(0)))
         self.holds: list[Hold] = []
         self._log_hold()
@@ -143,20 +143,27 @@ class SimClimber:
     def map_member(self, member: str) -> str:
         return self.tower.members[self._index(member)].member.id
 
-    def move_free(self, member: str, t: float, tolerance: float = DEFAULT_TOLERANCE) -> SimRequest:
+    def move_free(
+        self,
+        member: str,
+        t: float,
+        tolerance: float = DEFAULT_TOLERANCE,
+        then: tuple[str, float] | None = None,
+    ) -> SimRequest:
         free = 1 - self._root
         now = self.clock()
         if self._holding[free]:
             return SimRequest(self.clock, now, error="the free gripper still holds: release it")
         try:
             index = self._index(member)
+            ahead = None if then is None else (self._index(then[0]), float(then[1]))
         except KeyError as e:
             return SimRequest(self.clock, now, error=str(e.args[0]))
         if not 0.0 <= t <= 1.0:
             return SimRequest(self.clock, now, error=f"t = {t} is not along the member (0..1)")
         if not 0.0 <= tolerance <= 0.5:
             return SimRequest(self.clock, now, error=f"tolerance {tolerance} is not in 0..0.5")
-        plan = self.plan_move(index, t, tolerance)
+        plan = self.plan_move(index, t, tolerance, ahead)
         if isinstance(plan, PlanFailure):
             return SimRequest(self.clock, now, error=str(plan))
         path = plan.path
@@ -165,6 +172,7 @@ class SimClimber:
             self.arm.set_joints(path[-1])
             self.at[free] = plan.placement
             self._ring = None
+            self._then = ahead
 
         return SimRequest(self.clock, now + self.arm.motion_s(self.arm.q, *path), on_done=arrived)
 
@@ -177,16 +185,9 @@ class SimClimber:
     def plan_route(
         self, goal: str, avoid: Sequence[tuple[str, str]] = ()
     ) -> list[tuple[str, float]] | None:
-        here = self.names[self._at(self._root).member]
-        route = shortest_route(self.graph, here, goal, banned_edges=avoid)
-        if route is None:
-            return None
-        holds = [(here, self._at(self._root).t)]
-        for k in range(1, len(route)):
-            arrive = self.graph[route[k - 1]][route[k]].t_to
-            leave = self.graph[route[k]][route[k + 1]].t_from if k + 1 < len(route) else arrive
-            holds.append((route[k], round(float(np.clip((arrive + leave) / 2, 0.15, 0.85)), 3)))
-        return holds
+        here = self._at(self._root)
+        start = (self.names[here.member], here.t)
+        return hold_route(self.tower, start, goal, avoid, geometry=self.arm.geometry)
 
     # Planning, through the hold planner.
     def _index(self, name: str) -> int:
@@ -199,9 +200,12 @@ class SimClimber:
         assert here is not None, f"gripper {end} is not at a member"
         return here
 
-    def plan_move(self, index: int, t: float, tolerance: float) -> MovePlan | PlanFailure:
-        """Plan the free gripper's step to member ``index`` near ``t`` (the robot does not
-        move); the planning's wall time and outcome go to :attr:`plans`."""
+    def plan_move(
+        self, index: int, t: float, tolerance: float, then: tuple[int, float] | None = None
+    ) -> MovePlan | PlanFailure:
+        """Plan the free gripper's step to member ``index`` near ``t``, leaving ``then``
+        (member index, t) reachable (the robot does not move); the planning's wall time and
+        outcome go to :attr:`plans`."""
         t0 = time.perf_counter()
         plan = self.planner.plan_move(
             self.arm.q.copy(),
@@ -211,6 +215,7 @@ class SimClimber:
             t,
             tolerance,
             attempt=self.grasps,
+            then=then,
         )
         ok = isinstance(plan, MovePlan)
         reason = "" if ok else str(plan)
@@ -220,7 +225,9 @@ class SimClimber:
     def _reachable_ring(self) -> Ring:
         if self._ring is None:
             here = self._at(1 - self._root)
-            self._ring = self.planner.ring(self.arm.q.copy(), self._at(self._root), here)
+            self._ring = self.planner.ring(
+                self.arm.q.copy(), self._at(self._root), here, self._then
+            )
         return self._ring
 
     def reroot(self) -> None:

@@ -46,14 +46,29 @@ T_GRID = 0.05
 T_MIN = 0.05
 DEFAULT_TOLERANCE = 0.25
 """How far from the mission's ``at`` the robot may hold, as a fraction of the member."""
-IK_CANDIDATES = 48
+IK_CANDIDATES = 80
 """Holds (t, approach) ranked best before inverse kinematics that get an IK search."""
-IK_STARTS = 4
-PLANNED = 10
-"""Ranked candidates that get a joint path searched before the step gives up."""
+IK_STARTS = 6
+PLANNED = 12
+"""Ranked candidates whose approach and look-ahead are checked."""
+SEARCHES_PER_STEP = 8
+"""Joint-path searches a step may spend over every way off the old member (with OMPL's
+check budget, about 6 s in all) before it gives up."""
 REVERSED_SIGNS = np.array([1.0, -1.0, 1.0, 1.0, 1.0, -1.0, 1.0])
 """Joints read from the other end: the yaw joints, whose axis the half turn between the
 grippers keeps, change sign."""
+LOOKAHEAD_IK = 16
+"""Holds on the next member that get an IK search in a look-ahead."""
+LOOKAHEAD_SEARCHES = 2
+LOOKAHEAD_BUDGET = 800
+"""Validity checks a look-ahead's short search may spend."""
+MOTION_RAD = np.pi / 4
+"""Joint travel (largest joint) from the start that costs as much as a whole tolerance's
+distance from the preferred ``t``: far configurations are often on another side of the
+truss that no path reaches."""
+DISTINCT_RAD = np.deg2rad(30.0)
+"""Holds weighed for a path differ by at least this in some joint (arm configurations
+nearer than that sit on the same side of the truss)."""
 CLEARANCE_M = 0.06
 """Clearance beyond this no longer improves a hold's score."""
 
@@ -62,7 +77,6 @@ class FailureKind(enum.Enum):
     NO_RETREAT = "cannot back the free gripper off its member"
     NO_REACH = "no approach the arm reaches without touching the truss"
     NO_APPROACH = "no straight approach to a clear backed-off pose"
-    NO_LOOKAHEAD = "no hold leaves the other gripper room to back off"
     NO_PATH = "no collision-free path"
     NO_TURN = "the arm cannot make that turn about the member"
 
@@ -140,7 +154,11 @@ class HoldPlanner:
         self.tower, self.arm, self.gripper, self.rates = tower, arm, gripper, rates
         self.seed = seed
         self.motion = JointPlanner(arm) if planner is None else JointPlanner(arm, planner)
+        self.look = JointPlanner(arm, self.motion.planner, LOOKAHEAD_BUDGET)
+        """Short searches for the look-ahead at the next step."""
+        self._searches_left = SEARCHES_PER_STEP
         self._standoff: dict[tuple[int, float], float] = {}
+        self._ahead: dict[tuple[Placement, Placement, tuple[int, float] | None], bool] = {}
         """(member, frame angle) -> the palm's standoff from the member's axis (m)."""
 
     # Frames and collision sets.
@@ -191,11 +209,13 @@ class HoldPlanner:
         t: float,
         tolerance: float = DEFAULT_TOLERANCE,
         attempt: int = 0,
+        then: tuple[int, float] | None = None,
     ) -> MovePlan | PlanFailure:
-        """The best hold on member ``index`` near ``t`` and the path there from ``q0``."""
+        """The best hold on member ``index`` near ``t`` and the path there from ``q0``;
+        ``then`` (member, t) is the step after, which the hold should leave reachable."""
         step = f"move to {self.name(index)} at t = {t:.2f}"
         with self.arm.kept():
-            return self._plan_move(q0, root, free, index, t, tolerance, attempt, step)
+            return self._plan_move(q0, root, free, index, t, tolerance, attempt, step, then)
 
     def _plan_move(
         self,
@@ -207,6 +227,7 @@ class HoldPlanner:
         tolerance: float,
         attempt: int,
         step: str,
+        then: tuple[int, float] | None,
     ) -> MovePlan | PlanFailure:
         name = self.name(index)
         if free is None:
@@ -214,15 +235,16 @@ class HoldPlanner:
         else:
             ways = self.retreats(q0, root, free)
         first_failure: PlanFailure | None = None
+        self._searches_left = SEARCHES_PER_STEP
         for back in ways:
             start = back[-1] if back else q0
-            result = self._plan_from(start, root, free, index, t, tolerance, attempt, step)
+            result = self._plan_from(start, root, free, index, t, tolerance, attempt, step, then)
             if isinstance(result, MovePlan):
                 return MovePlan(
                     result.placement, [*back, *result.path], result.score, result.considered
                 )
             first_failure = first_failure or result
-            if result.kind is FailureKind.NO_REACH:
+            if result.kind is FailureKind.NO_REACH or self._searches_left <= 0:
                 break  # another way off the old member does not bring the new one nearer
         if first_failure is None:
             return PlanFailure(FailureKind.NO_RETREAT, name, step)
@@ -235,6 +257,49 @@ class HoldPlanner:
         }
         return sorted(ts, key=lambda x: (abs(x - t), x))
 
+    def _candidates(
+        self,
+        start: Vec,
+        root: Placement,
+        index: int,
+        t: float,
+        tolerance: float,
+        attempt: int,
+        ranked_limit: int = IK_CANDIDATES,
+        starts: int = IK_STARTS,
+    ) -> tuple[int, list[_Candidate]]:
+        """Holds on member ``index`` near ``t`` the arm reaches from ``start`` (every IK
+        branch), best first, and how many (t, approach) pairs passed the cheap tests."""
+        near = self.allowed(root, index)
+        root_pose = self.pose(root)
+        member = self.tower.members[index]
+        ranked: list[tuple[float, float, float]] = []
+        for tt in self._holds(index, t, tolerance):
+            for angle in aoa_grid(STEP_DEG):
+                target = self.pose(Placement(index, tt, float(angle)))
+                if not self._within_reach(root_pose, target) or not self._gripper_fits(
+                    target, index
+                ):
+                    continue
+                # The arm comes from the holding gripper: approaches facing it come first.
+                to_root = root_pose.position - target.position
+                facing = float(target.rotation[:, 1] @ to_root / (np.linalg.norm(to_root) + 1e-9))
+                secure = self.rates.rate(member.member, member.section_aoa(float(angle)))
+                score = abs(tt - t) / max(tolerance, 1e-6) + 2.0 * (1.0 - secure) - 0.5 * facing
+                ranked.append((score, tt, float(angle)))
+        ranked.sort()
+        candidates: list[_Candidate] = []
+        for pre, tt, angle in ranked[:ranked_limit]:
+            target = self.pose(Placement(index, tt, angle))
+            seed = (self.seed * 7919 + index * 131 + round(angle) + attempt) % 2**31
+            for q in self.arm.solutions(target, start, near, starts=starts, seed=seed):
+                motion = float(np.abs(q - start).max())
+                clearance = self._clearance(q, near)
+                score = pre + motion / MOTION_RAD + 2.0 * (CLEARANCE_M - clearance) / CLEARANCE_M
+                candidates.append(_Candidate(tt, angle, q, score))
+        candidates.sort(key=lambda c: (c.score, c.t, c.angle))
+        return len(ranked), candidates
+
     def _plan_from(
         self,
         start: Vec,
@@ -245,66 +310,56 @@ class HoldPlanner:
         tolerance: float,
         attempt: int,
         step: str,
+        then: tuple[int, float] | None,
     ) -> MovePlan | PlanFailure:
         name = self.name(index)
         arm = self.arm
         near = self.allowed(root, index)
-        root_pose = self.pose(root)
-        member = self.tower.members[index]
-        ranked: list[tuple[float, float, float]] = []
-        for tt in self._holds(index, t, tolerance):
-            for angle in aoa_grid(STEP_DEG):
-                p = Placement(index, tt, float(angle))
-                target = self.pose(p)
-                if not self._within_reach(root_pose, target) or not self._gripper_fits(
-                    target, index
-                ):
-                    continue
-                # The arm comes from the holding gripper: approaches facing it come first.
-                to_root = root_pose.position - target.position
-                facing = float(target.rotation[:, 1] @ to_root / (np.linalg.norm(to_root) + 1e-9))
-                secure = self.rates.rate(member.member, member.section_aoa(float(angle)))
-                score = abs(tt - t) / max(tolerance, 1e-6) + 2.0 * (1.0 - secure) - facing
-                ranked.append((score, tt, float(angle)))
-        if not ranked:
+        considered, candidates = self._candidates(start, root, index, t, tolerance, attempt)
+        if not considered:
             return PlanFailure(FailureKind.NO_REACH, name, step, "every approach touches the truss")
-        ranked.sort()
-        candidates: list[_Candidate] = []
-        for pre, tt, angle in ranked[:IK_CANDIDATES]:
-            target = self.pose(Placement(index, tt, angle))
-            seed = (self.seed * 7919 + index * 131 + round(angle) + attempt) % 2**31
-            for q in arm.solutions(target, start, near, starts=IK_STARTS, seed=seed):
-                motion = float(np.abs(q - start).max())
-                clearance = self._clearance(q, near)
-                score = pre + motion / np.pi + 2.0 * (CLEARANCE_M - clearance) / CLEARANCE_M
-                candidates.append(_Candidate(tt, angle, q, score))
         if not candidates:
             return PlanFailure(FailureKind.NO_REACH, name, step)
-        candidates.sort(key=lambda c: (c.score, c.t, c.angle))
-        kinds: list[FailureKind] = []
-        planned = 0
+        viable: list[tuple[_Candidate, Placement, list[Vec]]] = []
         for c in candidates:
-            if planned >= PLANNED:
+            if len(viable) >= PLANNED:
                 break
+            if any(np.abs(c.q - v[0].q).max() < DISTINCT_RAD for v in viable):
+                continue  # one of a kind: if a path fails to one, it fails to its twins
             p = Placement(index, c.t, c.angle)
-            target = self.pose(p)
-            approach = self._approach(c.q, target, near, root)
-            if approach is None:
-                kinds.append(FailureKind.NO_APPROACH)
+            approach = self._approach(c.q, self.pose(p), near, root)
+            if approach is not None:
+                viable.append((c, p, approach))
+        if not viable:
+            return PlanFailure(
+                FailureKind.NO_APPROACH, name, step, f"{len(candidates)} holds tried"
+            )
+        free_set = self.allowed(root, None)
+        # Those a straight joint move reaches first, then by score; a hold from which the
+        # next step cannot start is kept only in case no other has a path.
+        ordered = sorted(
+            viable, key=lambda v: arm.path_collision(start, v[2][-1], free_set) is not None
+        )
+        fallback: MovePlan | None = None
+        for c, p, approach in ordered:
+            if self._searches_left <= 0:
+                break
+            ahead = free is None or self._next_step_ok(c.q, p, root, then)
+            if not ahead and fallback is not None:
                 continue
-            if free is not None and not self._leaves_room(c.q, p, root):
-                kinds.append(FailureKind.NO_LOOKAHEAD)
-                continue
-            planned += 1
+            self._searches_left -= 1
             seed = (self.seed * 104729 + index * 997 + round(c.angle) + 7 * attempt) % 2**31
-            transfer = self.motion.plan(start, approach[-1], self.allowed(root, None), seed)
+            transfer = self.motion.plan(start, approach[-1], free_set, seed)
             if transfer.path is None:
-                kinds.append(FailureKind.NO_PATH)
                 continue
-            path = [*transfer.path, *approach[::-1][1:], c.q]
-            return MovePlan(p, path, c.score, len(ranked))
-        kind = FailureKind.NO_PATH if FailureKind.NO_PATH in kinds else kinds[0]
-        return PlanFailure(kind, name, step, f"{len(candidates)} holds tried")
+            plan = MovePlan(p, [*transfer.path, *approach[::-1][1:], c.q], c.score, considered)
+            if ahead:
+                return plan
+            fallback = plan
+        if fallback is not None:
+            log.info("%s: no hold with a path leaves the next step a start", step)
+            return fallback
+        return PlanFailure(FailureKind.NO_PATH, name, step, f"{len(viable)} holds weighed")
 
     def _within_reach(self, root: Pose, target: Pose) -> bool:
         """Whether the wrist pitch joint at ``target`` is within the two long links' span
@@ -386,9 +441,12 @@ class HoldPlanner:
                 if result.path is not None:
                     yield result.path
 
-    def _leaves_room(self, q: Vec, p: Placement, root: Placement) -> bool:
-        """Whether, once the load is on the hold ``p`` at ``q``, the gripper left on the
-        old root member can back off it along a straight way (the next step's start)."""
+    def _next_step_ok(
+        self, q: Vec, p: Placement, root: Placement, then: tuple[int, float] | None = None
+    ) -> bool:
+        """Whether, once the load is on the hold ``p`` at ``q``, the next step can start:
+        the gripper left on the old root member backs off it along a straight way, and
+        with ``then`` (member, t) it reaches a hold there from the backed-off pose."""
         arm = self.arm
         old_root = arm.root
         new_root = arm.tip_pose(q)
@@ -400,15 +458,50 @@ class HoldPlanner:
             for way in self._ways(here):
                 back = self._line_through(q_rev, here, way, near)
                 if back is not None and self.clear(back[-1], p):
-                    return True
+                    return then is None or self._reaches(back[-1], p, *then)
             return False
         finally:
             arm.set_root(old_root)
 
+    def _ahead_cached(
+        self, q: Vec, p: Placement, root: Placement, then: tuple[int, float] | None
+    ) -> bool:
+        """:meth:`_next_step_ok`, remembered per hold while the robot holds ``root`` (the
+        ring is swept again after every turn)."""
+        key = (p, root, then)
+        if key not in self._ahead:
+            self._ahead[key] = self._next_step_ok(q, p, root, then)
+        return self._ahead[key]
+
+    def _reaches(self, start: Vec, root: Placement, index: int, t: float) -> bool:
+        """A quick look at the next step: a hold on member ``index`` near ``t`` with a
+        straight approach, and a joint path there (a straight move or a short search)."""
+        _, candidates = self._candidates(
+            start, root, index, t, DEFAULT_TOLERANCE, 0, LOOKAHEAD_IK, starts=2
+        )
+        near, free_set = self.allowed(root, index), self.allowed(root, None)
+        tried = 0
+        for c in candidates:
+            approach = self._approach(c.q, self.pose(Placement(index, c.t, c.angle)), near, root)
+            if approach is None:
+                continue
+            if self.arm.path_collision(start, approach[-1], free_set) is None:
+                return True
+            if self.look.plan(start, approach[-1], free_set, seed=index).path is not None:
+                return True
+            tried += 1
+            if tried >= LOOKAHEAD_SEARCHES:
+                break
+        return False
+
     # Turns about the member the free gripper is at.
-    def ring(self, q_here: Vec, root: Placement, here: Placement) -> Ring:
+    def ring(
+        self, q_here: Vec, root: Placement, here: Placement, then: tuple[int, float] | None = None
+    ) -> Ring:
         """Sweep the backed-off pose round the member both ways from the current approach,
-        as far as the arm goes without touching the truss."""
+        as far as the arm goes without touching the truss; the turns kept are those with a
+        straight approach whose hold leaves the next step a start, to ``then`` when given
+        (the recognition's regrasps may end the step at any of them)."""
         arm = self.arm
         ring = Ring()
         near = self.allowed(root, here.member)
@@ -421,18 +514,22 @@ class HoldPlanner:
                 route = list(out)
                 for k in range(1, round(360 / STEP_DEG)):
                     angle = float(wrap_aoa(here.angle_deg + direction * STEP_DEG * k))
-                    target = self.pose(Placement(here.member, here.t, angle))
+                    placed = Placement(here.member, here.t, angle)
+                    target = self.pose(placed)
                     back = target.backed_off(RETRACT_M)
                     prev = route[-1]
                     pre = arm.solve(back, prev, free_set, 2)
                     if pre is None or arm.path_collision(prev, pre, free_set):
                         break
                     route = [*route, pre]
+                    if angle in ring.route and len(route) >= len(ring.route[angle]):
+                        continue
                     closing = arm.line(pre, back, target, near)
                     if len(closing) < STRAIGHT_STEPS:
                         continue  # passed on the way round: no straight approach here
-                    if angle not in ring.route or len(route) < len(ring.route[angle]):
-                        ring.route[angle], ring.grasp[angle] = route, closing
+                    if not self._ahead_cached(closing[-1], placed, root, then):
+                        continue  # a hold here would leave the next step no start
+                    ring.route[angle], ring.grasp[angle] = route, closing
         return ring
 
     def turn(self, ring: Ring, here: Placement, shift_deg: float) -> TurnPlan | PlanFailure:

@@ -2,11 +2,11 @@
 collision queries as the validity checker.
 
 OMPL's planners run in the arm's seven-joint box; a state is valid when the arm there
-touches nothing but the allowed (link, member) pairs, and a motion is checked every
-``PATH_STEP_RAD`` of joint travel, as :meth:`Arm.path_collision` does. A search is cut off
-after a number of validity checks (``budget``), not after a wall-clock time, so that a seed
-gives the same path on any machine however loaded; a wall-clock cap only guards against a
-pathological query. OMPL's random numbers are reseeded for every query.
+touches nothing but the allowed (link, member) pairs. The path found is checked again
+joint by joint, as every other motion of the arm is (:meth:`Arm.path_collision`). A
+search is cut off after a number of validity checks (``budget``), not after a wall-clock
+time, so that a seed gives the same path on any machine however loaded; a wall-clock cap
+only guards against a pathological query. OMPL's random numbers are reseeded for every query.
 """
 
 from __future__ import annotations
@@ -28,21 +28,32 @@ log = logging.getLogger(__name__)
 
 PLANNERS: dict[str, Callable[[ob.SpaceInformation], ob.Planner]] = {
     "rrt_connect": og.RRTConnect,
+    "lbkpiece": og.LBKPIECE1,
     "aorrtc": og.AORRTC,
-    "prm": og.PRM,
 }
-"""The OMPL planners a :class:`JointPlanner` can use, by name."""
+"""The OMPL planners a :class:`JointPlanner` can use, by name. (PRM is left out: it grows
+its roadmap on a thread of its own, which deadlocks on a Python validity checker.)"""
 DEFAULT_PLANNER = "rrt_connect"
-"""Measured on the tower's transfers (``bench/bench_planners.py``): RRT-Connect finds a
-path fastest; AORRTC keeps improving until its budget is spent and PRM builds a roadmap the
-next query cannot reuse (the arm re-roots at every step, which moves every obstacle)."""
-RANGE_RAD = np.deg2rad(30.0)
+"""Measured on the tower mission's searched transfers (``bench/bench_planners.py``,
+``docs/performance.md``): RRT-Connect solves as many as any and fastest; LBKPIECE as many
+at twice the time; AORRTC keeps optimising until its budget is spent and solves fewer."""
+RANGE_RAD = np.deg2rad(60.0)
 """The longest motion a tree grows by in one step (OMPL's default, a fifth of the joint
 box's diagonal, makes every extension a long chain of collision checks that mostly fails)."""
-CHECK_BUDGET = 6000
-"""Validity checks a query may spend (about 2 s of collision queries)."""
+SEARCH_STEP_RAD = 2 * PATH_STEP_RAD
+"""The search checks its motions this far apart in the L2 norm (about as often as the
+joint-by-joint check, which steps PATH_STEP_RAD in the largest joint); the path found is
+then checked joint by joint, and a graze between the search's checks sends it round
+again."""
+CHECK_BUDGET = 3000
+"""Validity checks a query may spend (about 0.7 s of collision queries). Measured on the
+tower's transfers, the solved queries need a median of 500, and twice the budget solves
+none more."""
 WALL_CAP_S = 8.0
 VERIFY_ATTEMPTS = 2
+SHORTCUTS = 40
+"""Shortcut attempts when a found path is simplified (OMPL's reduceVertices)."""
+
 """A safety net only: no query runs longer than this, whatever its budget."""
 
 ou.setLogLevel(ou.LOG_WARN)
@@ -133,9 +144,7 @@ class JointPlanner:
 
         setup.setStateValidityChecker(valid)
         si = setup.getSpaceInformation()
-        # Motions are checked in steps of PATH_STEP_RAD in the L2 norm, so no joint moves
-        # further between two checks.
-        si.setStateValidityCheckingResolution(PATH_STEP_RAD / space.getMaximumExtent())
+        si.setStateValidityCheckingResolution(SEARCH_STEP_RAD / space.getMaximumExtent())
         start, goal = space.allocState(), space.allocState()
         for j in range(n):
             start[j], goal[j] = float(q0[j]), float(q1[j])
@@ -154,8 +163,9 @@ class JointPlanner:
         solved = setup.solve(ob.PlannerTerminationCondition(spent))
         if not setup.haveExactSolutionPath() or not bool(solved):
             return None, checks[0]
-        setup.simplifySolution()
         p = setup.getSolutionPath()
+        # OMPL's full simplification (simplifySolution) costs more than the search here.
+        og.PathSimplifier(si).reduceVertices(p, SHORTCUTS, SHORTCUTS)
         states = [
             np.fromiter((p.getState(k)[j] for j in range(n)), np.float64, n)
             for k in range(p.getStateCount())

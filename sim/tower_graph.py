@@ -172,3 +172,52 @@ def shortest_route(
                 continue
             heapq.heappush(queue, (cost + edge.cost_s, [*route, name]))
     return None
+
+
+HOLD_GRID = np.round(np.arange(0.15, 0.851, 0.1), 3)
+"""The holds a route may use on each member (clear of the nodes' gussets)."""
+MIN_STEP_M = 0.15
+"""The least hold-to-hold distance of a step: two grippers side by side (0.16 m across)."""
+
+
+def hold_route(
+    tower: Tower,
+    start: tuple[str, float],
+    goal: str,
+    avoid: Iterable[tuple[str, str]] = (),
+    reach_m: float = REACH_M,
+    geometry: ArmGeometry | None = None,
+) -> list[tuple[str, float]] | None:
+    """The quickest chain of holds (member, t) from the hold ``start`` to a hold on
+    ``goal``, each within ``reach_m`` of the last and at least ``MIN_STEP_M`` from it, by
+    total :func:`step_cost_s`; a step between two members in ``avoid`` (either way) is
+    never taken. None when there is no such chain.
+
+    A member graph alone would let a long member (a leg) carry the robot from its bottom
+    to its top in one step; searching holds keeps every step within the arm's reach."""
+    by_name = {m.name: m for m in tower.members}
+    if start[0] not in by_name or goal not in by_name:
+        raise KeyError(f"the tower has no member {start[0] if start[0] not in by_name else goal!r}")
+    bans = {frozenset(e) for e in avoid}
+    holds = [(m.name, float(t)) for m in tower.members for t in HOLD_GRID]
+    points = np.asarray([by_name[n].point(t) for n, t in holds])
+    origin = (start[0], float(start[1]))
+    queue: list[tuple[float, tuple[str, float], list[tuple[str, float]]]] = [
+        (0.0, origin, [origin])
+    ]
+    done: set[tuple[str, float]] = set()
+    while queue:
+        cost, here, route = heapq.heappop(queue)
+        if here in done:
+            continue
+        if here[0] == goal:
+            return route
+        done.add(here)
+        d = np.linalg.norm(points - by_name[here[0]].point(here[1]), axis=1)
+        for k in np.flatnonzero((d >= MIN_STEP_M) & (d <= reach_m)):
+            nxt = holds[int(k)]
+            if nxt[0] == here[0] or nxt in done or frozenset((here[0], nxt[0])) in bans:
+                continue
+            step = cost + step_cost_s(float(d[k]), geometry)
+            heapq.heappush(queue, (step, nxt, [*route, nxt]))
+    return None

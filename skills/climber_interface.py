@@ -30,10 +30,17 @@ class Climber(Protocol):
         """The gripper at ``end``. Opening the root is refused unless the other is secure."""
         ...
 
-    def move_free(self, member: str, t: float, tolerance: float = 0.25) -> Request:
+    def move_free(
+        self,
+        member: str,
+        t: float,
+        tolerance: float = 0.25,
+        then: tuple[str, float] | None = None,
+    ) -> Request:
         """Move the open free gripper to a hold on ``member`` within ``tolerance`` (a
         fraction of its length) of ``t`` along it, at an approach the arm reaches without
-        touching the truss and from which the next step can start."""
+        touching the truss and from which the next step can start (to ``then``, member and
+        t, when the route's next member is known)."""
         ...
 
     def plan_route(

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from trusstouch.sim.arm import Arm, Pose
-from trusstouch.sim.climber import REVERSED_SIGNS, ClimberFaults, SimClimber
+from trusstouch.sim.climber import ClimberFaults, SimClimber
 from trusstouch.sim.grasp import GraspWorld
+from trusstouch.sim.hold_planner import REVERSED_SIGNS, FailureKind, MovePlan, PlanFailure
 from trusstouch.sim.sim_gripper import SimClock, SimRequest
 from trusstouch.sim.truss import Tower, TrussWorld, load_tower
 from trusstouch.skills.catalogue import Catalogue
@@ -78,23 +79,46 @@ def test_inverse_kinematics_and_exact_re_rooting(tower: Tower) -> None:
 def test_moves_are_planned_clear_of_the_truss(climber: tuple[SimClimber, SimClock]) -> None:
     c, clock = climber
     index = c.names.index("h1.0")
-    plan = c._plan_move(index, 0.2)
-    assert not isinstance(plan, str), plan
-    _, _, path = plan
+    root = c.at[c.root]
+    assert root is not None
+    plan = c.plan_move(index, 0.2, 0.25)
+    assert isinstance(plan, MovePlan), plan
+    allowed = c.planner.allowed(root, index)
     q = c.arm.q.copy()
-    for a, b in zip([q, *path[:-1]], path, strict=True):
+    for a, b in zip([q, *plan.path[:-1]], plan.path, strict=True):
         # Nothing but the target may touch the free gripper, nothing at all the arm.
-        assert c.arm.path_collision(a, b, c._allowed(index)) is None
-    assert len(path) > 2  # the transfer, the approach in a straight line, the grasp pose
+        assert c.arm.path_collision(a, b, allowed) is None
+    assert len(plan.path) > 2  # the transfer, the approach in a straight line, the grasp pose
+    assert abs(plan.placement.t - 0.2) <= 0.25 + 1e-9
+    assert c.plans[-1].ok
+    assert c.plans[-1].member == "h1.0"
     req = _finish(c.move_free("h1.0", 0.2), clock)
     assert req.state is RequestState.DONE
     at = c.at[1 - c.root]
     assert at is not None
-    assert at[0] == index
-    assert abs(at[1] - 0.2) <= 0.2 + 1e-9
+    assert at.member == index
+    assert abs(at.t - 0.2) <= 0.25 + 1e-9
     pose = c.arm.tip_pose()
-    assert np.linalg.norm(pose.position - c.pose(*at).position) < 0.003
-    assert c.arm.collision(c.arm.q, c._allowed(index)) is None
+    assert np.linalg.norm(pose.position - c.planner.pose(at).position) < 0.003
+    assert c.arm.collision(c.arm.q, allowed) is None
+
+
+def test_a_tight_tolerance_near_a_node_fails_with_a_typed_reason(
+    climber: tuple[SimClimber, SimClock],
+) -> None:
+    c, clock = climber
+    # The far end of a diagonal, hard against the top node: nowhere to hold within 1 %.
+    index = c.names.index("d1.0b")
+    plan = c.plan_move(index, 0.97, 0.01)
+    assert isinstance(plan, PlanFailure)
+    assert plan.member == "d1.0b"
+    assert plan.kind in set(FailureKind)
+    assert "move to d1.0b at t = 0.97" in str(plan)
+    req = _finish(c.move_free("d1.0b", 0.97, tolerance=0.01), clock)
+    assert req.state is RequestState.FAILED
+    assert str(plan.kind.value) in str(req.error)
+    assert not c.plans[-1].ok
+    assert c.state.holding == (True, False)  # a failed plan moves nothing
 
 
 def test_reachable_turns_are_real(climber: tuple[SimClimber, SimClock]) -> None:
@@ -113,12 +137,14 @@ def test_reachable_turns_are_real(climber: tuple[SimClimber, SimClock]) -> None:
         assert req.state is RequestState.DONE, req.error
         after = c.at[1 - c.root]
         assert after is not None
-        assert after[2] == pytest.approx((before[2] + shift + 180) % 360 - 180)
-        assert c.arm.collision(c.arm.q, c._allowed(after[0])) is None
+        assert after.angle_deg == pytest.approx((before.angle_deg + shift + 180) % 360 - 180)
+        root = c.at[c.root]
+        assert root is not None
+        assert c.arm.collision(c.arm.q, c.planner.allowed(root, after.member)) is None
         shifts = c.reachable_shifts()
     blocked = _finish(free.rotate(45.0), clock)  # off the AoA grid: never reachable
     assert blocked.state is RequestState.FAILED
-    assert "cannot turn" in str(blocked.error)
+    assert "cannot make that turn" in str(blocked.error)
 
 
 def test_the_holding_gripper_opens_only_when_the_other_is_secure(
@@ -146,7 +172,7 @@ def test_the_holding_gripper_opens_only_when_the_other_is_secure(
     # The tip is still where the old root held: re-rooting moved nothing.
     old = c.at[root]
     assert old is not None
-    assert np.linalg.norm(c.arm.tip_pose().position - c.pose(*old).position) < 0.003
+    assert np.linalg.norm(c.arm.tip_pose().position - c.planner.pose(old).position) < 0.003
 
 
 def test_bad_moves_say_why(climber: tuple[SimClimber, SimClock]) -> None:

@@ -1,0 +1,143 @@
+"""How often climbing missions complete, and what planning costs. Prints; asserts nothing.
+
+    python bench/bench_missions.py --model set3.model [--seeds 50] [--generated 40]
+                                   [--workers 2] [--out bench-missions]
+
+- ``missions/tower_inspection.yaml`` over seeds 0..N-1;
+- generated towers (3-5 levels, set-3 profiles, seed k) with generated routes of 6-10
+  members (``trusstouch tower generate`` / ``tower route``), one mission each;
+
+and for each group: missions complete, members recognised correctly (against the
+simulator's truth), the planning wall time per member (median, 95th percentile, worst) and
+the safety rule checked from each run's JSONL log. Runs go to ``--workers`` processes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from trusstouch.bt.missions import load_mission
+from trusstouch.bt.runner import check_climber_log, run_mission
+from trusstouch.sim.climber import SimClimber
+from trusstouch.sim.tower_gen import generate_route, generate_tower
+from trusstouch.sim.truss import load_tower
+from trusstouch.skills.catalogue import load_catalogue
+from trusstouch.skills.model import TactileModel
+
+ROOT = Path(__file__).resolve().parents[1]
+MISSION = ROOT / "missions" / "tower_inspection.yaml"
+
+
+@dataclass(frozen=True)
+class Outcome:
+    group: str
+    label: str
+    status: str
+    reason: str
+    members: int
+    climbed: int
+    correct: int
+    plan_s: list[float]
+    wall_s: float
+    safe: bool
+
+
+def _run(job: tuple[str, str, str, int, str]) -> Outcome:
+    group, label, mission_path, seed, model_path = job
+    model = TactileModel.load(Path(model_path))
+    mission = load_mission(mission_path)
+    entries: list[dict[str, object]] = []
+    seen: list[SimClimber] = []
+    t0 = time.perf_counter()
+    result = run_mission(mission, model, [entries.append], seed=seed, on_climber=seen.append)
+    wall = time.perf_counter() - t0
+    climber = seen[0]
+    steps = result.results.get("/climb/steps", [])
+    truth = [h.profile for h in climber.holds[1:]]
+    correct = sum(s["recognised"] == p for s, p in zip(steps, truth, strict=False))
+    members = sum(1 for n in _nodes(mission.tree) if n.get("skill") == "climb_to_member")
+    return Outcome(
+        group,
+        label,
+        result.status,
+        result.reason,
+        members,
+        len(steps),
+        correct,
+        [p.wall_s for p in climber.plans],
+        wall,
+        not check_climber_log(entries),
+    )
+
+
+def _nodes(tree: dict[str, object]) -> list[dict[str, object]]:
+    for kind in ("sequence", "selector"):
+        if kind in tree:
+            body = tree[kind]
+            assert isinstance(body, dict)
+            return [n for c in body["children"] for n in _nodes(c)]
+    return [tree]
+
+
+def _generated(out: Path, n: int) -> list[tuple[str, str, str, int]]:
+    catalogue = load_catalogue()
+    jobs = []
+    for k in range(n):
+        tower_file = out / f"tower-{k}.yaml"
+        tower_file.write_text(
+            generate_tower(3 + k % 3, target_set="3", seed=k, catalogue=catalogue)
+        )
+        tower = load_tower(catalogue, tower_file)
+        mission_file = out / f"mission-{k}.yaml"
+        mission_file.write_text(generate_route(tower, 6 + k % 5, k, tower_file.name))
+        jobs.append(("generated", f"tower {k}", str(mission_file), k))
+    return jobs
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--model", type=Path, required=True)
+    p.add_argument("--seeds", type=int, default=50)
+    p.add_argument("--generated", type=int, default=40)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--out", type=Path, default=Path("bench-missions"))
+    args = p.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    jobs = [("tower_inspection", f"seed {s}", str(MISSION), s) for s in range(args.seeds)]
+    jobs += _generated(args.out, args.generated)
+    outcomes: list[Outcome] = []
+    with ProcessPoolExecutor(args.workers) as pool:
+        for o in pool.map(_run, [(*j, str(args.model)) for j in jobs]):
+            outcomes.append(o)
+            mark = "ok" if o.status == "SUCCESS" else "FAILED"
+            print(
+                f"{o.group:16s} {o.label:9s} {mark:6s} {o.climbed}/{o.members} members, "
+                f"{o.correct} recognised right, planning max {max(o.plan_s, default=0):.1f} s, "
+                f"{o.wall_s:.0f} s wall" + ("" if o.status == "SUCCESS" else f": {o.reason}"),
+                flush=True,
+            )
+    (args.out / "outcomes.json").write_text(json.dumps([o.__dict__ for o in outcomes], indent=1))
+    for group in dict.fromkeys(o.group for o in outcomes):
+        mine = [o for o in outcomes if o.group == group]
+        plans = np.concatenate([o.plan_s for o in mine]) if mine else np.zeros(0)
+        done = sum(o.status == "SUCCESS" for o in mine)
+        climbed = sum(o.climbed for o in mine)
+        print(
+            f"{group}: {done} of {len(mine)} missions complete ({100 * done / len(mine):.0f} %); "
+            f"{sum(o.correct for o in mine)} of {climbed} members recognised right; "
+            f"planning per member median {np.median(plans):.2f} s, 95th pct "
+            f"{np.percentile(plans, 95):.2f} s, max {plans.max():.2f} s over {plans.size} plans; "
+            f"safety rule held in {sum(o.safe for o in mine)} of {len(mine)} logs; "
+            f"wall per mission median {np.median([o.wall_s for o in mine]):.0f} s"
+        )
+
+
+if __name__ == "__main__":
+    main()
