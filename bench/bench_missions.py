@@ -71,10 +71,20 @@ def _run(job: tuple[str, str, str, int, str]) -> Outcome:
         members,
         len(steps),
         correct,
-        [p.wall_s for p in climber.plans],
+        _per_step(climber),
         wall,
         not check_climber_log(entries),
     )
+
+
+def _per_step(climber: SimClimber) -> list[float]:
+    """Planning wall time per step: a move's, with the shifts and regrasp turns after it."""
+    steps: list[float] = []
+    for p in climber.plans:
+        if p.kind == "move" or not steps:
+            steps.append(0.0)
+        steps[-1] += p.wall_s
+    return steps
 
 
 def _nodes(tree: dict[str, object]) -> list[dict[str, object]]:

@@ -5,7 +5,8 @@ load and open the other gripper.
     Climb to <member>  (parallel: succeeds with the steps, fails with the monitor)
     ├── Safety monitor: never both grippers open (checked every tick)
     └── Steps
-        ├── Move the free gripper
+        ├── Move the free gripper (or, when there is no way, shift the hold along the
+        │   held member: grasp, hold securely, transfer the load; then move)
         ├── Recognise beam (the subtree of ``recognise_beam``)
         ├── Hold securely: secure? or (release, turn to the next approach, grasp) x3
         ├── Is it the mapped member?
@@ -90,6 +91,18 @@ class MoveFreeGripper(ClimberAction):
 
     def request_from(self, climber: Climber) -> Request:
         return climber.move_free(self.member, self.at, self.tolerance, self.then)
+
+
+class ShiftHold(ClimberAction):
+    """Move the free gripper along the held member to a hold from which ``member`` can be
+    reached (the recovery when the move there failed)."""
+
+    def __init__(self, name: str, member: str, at: float, timeout_s: float) -> None:
+        super().__init__(name, timeout_s)
+        self.member, self.at = member, at
+
+    def request_from(self, climber: Climber) -> Request:
+        return climber.shift_hold(self.member, self.at)
 
 
 class TransferLoad(ClimberAction):
@@ -279,6 +292,32 @@ def _hold_securely(timeout_s: float) -> py_trees.behaviour.Behaviour:
     )
 
 
+def _move_or_shift(
+    member: str, at: float, tolerance: float, then: tuple[str, float] | None, timeout_s: float
+) -> py_trees.behaviour.Behaviour:
+    """Move the free gripper to ``member``; when there is no way from here, shift the hold
+    along the held member first (grasp there, hold securely, move the load onto it), then
+    move."""
+
+    def move(title: str) -> MoveFreeGripper:
+        return MoveFreeGripper(title, member, at, tolerance, then, timeout_s)
+
+    shift = py_trees.composites.Sequence(
+        "Shift the hold, then move",
+        memory=True,
+        children=[
+            ShiftHold("Shift along the held member", member, at, timeout_s),
+            Grasp("Grasp the new hold", timeout_s=timeout_s),
+            _hold_securely(timeout_s),
+            TransferLoad("Move the load onto it", timeout_s),
+            move("Move the free gripper again"),
+        ],
+    )
+    return py_trees.composites.Selector(
+        "Move, or shift and move", memory=True, children=[move("Move the free gripper"), shift]
+    )
+
+
 def create_climb_to_member(
     name: str = "Climb to member",
     member: str = "",
@@ -331,13 +370,8 @@ def create_climb_to_member(
         memory=True,
         children=[
             StartStep(),
-            MoveFreeGripper(
-                "Move the free gripper",
-                member,
-                at,
-                tolerance,
-                None if then is None else (then, then_at),
-                timeout_s,
+            _move_or_shift(
+                member, at, tolerance, None if then is None else (then, then_at), timeout_s
             ),
             py_trees.composites.Selector(
                 "Recognise the mapped member", memory=True, children=looks

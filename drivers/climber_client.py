@@ -92,6 +92,9 @@ class ZenohClimber(Closeable):
             body["then"] = [then[0], then[1]]
         return self._request("move", body)
 
+    def shift_hold(self, toward: str, t: float) -> ZenohRequest:
+        return self._request("shift", {"member": toward, "t": t})
+
     def plan_route(
         self, goal: str, avoid: Sequence[tuple[str, str]] = ()
     ) -> list[tuple[str, float]] | None:

@@ -91,6 +91,8 @@ class ClimberNode(Closeable):
             then = body.get("then")
             ahead = None if then is None else (str(then[0]), float(then[1]))
             self.finish(c.move_free(member, float(body["t"]), tolerance, ahead))
+        elif op == "shift":
+            self.finish(c.shift_hold(member, float(body["t"])))
         elif op == "route":
             avoid = [(str(a), str(b)) for a, b in body.get("avoid", [])]
             out["route"] = c.plan_route(str(body["goal"]), avoid)

@@ -17,7 +17,7 @@ from trusstouch.skills.tactile import Observation
 
 OPS = ("grasp", "release", "rotate", "status", "calibrate")
 WORLD_OPS = ("load", "set_aoa", "reset")
-CLIMBER_OPS = ("move", "reachable", "state", "map", "route")
+CLIMBER_OPS = ("move", "shift", "reachable", "state", "map", "route")
 MAX_PAYLOAD_BYTES = 64 * 1024
 MAX_SHIFT_DEG = 360.0
 
@@ -82,7 +82,8 @@ def parse_world_request(op: str, payload: bytes | None) -> dict[str, Any]:
 
 
 def parse_climber_request(op: str, payload: bytes | None) -> dict[str, Any]:
-    """Validate a climbing-robot request: move ``{"member", "t", "tolerance"?, "then"?}``,
+    """Validate a climbing-robot request: move ``{"member", "t", "tolerance"?, "then"?}``, shift
+    ``{"member", "t"}``,
     map
     ``{"member"}``, route ``{"goal", "avoid"?}``, reachable and state ``{}`` (members are
     checked against the node's tower)."""
@@ -91,7 +92,12 @@ def parse_climber_request(op: str, payload: bytes | None) -> dict[str, Any]:
             "unknown_op", f"unknown climber operation {op!r}; known: {list(CLIMBER_OPS)}"
         )
     body = json_object(payload)
-    required = {"move": {"member", "t"}, "map": {"member"}, "route": {"goal"}}.get(op, set())
+    required = {
+        "move": {"member", "t"},
+        "shift": {"member", "t"},
+        "map": {"member"},
+        "route": {"goal"},
+    }.get(op, set())
     optional = {"move": {"tolerance", "then"}, "route": {"avoid"}}.get(op, set())
     if not required <= set(body) <= required | optional:
         takes = sorted(required) + [f"{k} (optional)" for k in sorted(optional)]
@@ -99,7 +105,7 @@ def parse_climber_request(op: str, payload: bytes | None) -> dict[str, Any]:
     for key in ("member", "goal"):
         if key in body and not isinstance(body[key], str):
             raise ProtocolError("bad_value", f"{key} must be a name")
-    if op == "move":
+    if op in ("move", "shift"):
         t = _number(body, "t", 1.0)
         if t < 0.0:
             raise ProtocolError("bad_value", "t must lie in 0..1 along the member")

@@ -23,6 +23,7 @@ from trusstouch.sim.grasp import GraspWorld
 from trusstouch.sim.hold_planner import (
     DEFAULT_TOLERANCE,
     REVERSED_SIGNS,
+    WIDE_TOLERANCE,
     HoldPlanner,
     MovePlan,
     Placement,
@@ -66,12 +67,15 @@ class Hold:
 
 @dataclass(frozen=True)
 class PlanRecord:
-    """One planning of a step, for the log and the benchmarks: wall time and outcome."""
+    """One planning, for the log and the benchmarks: what for, wall time and outcome."""
 
     member: str
     wall_s: float
     ok: bool
     reason: str
+    kind: str = "move"
+    """"move" (a step to ``member``), "shift" (along the held member, towards ``member``)
+    or "turns" (the regrasp turns about ``member``)."""
 
 
 class SimClimber:
@@ -166,6 +170,10 @@ class SimClimber:
         plan = self.plan_move(index, t, tolerance, ahead)
         if isinstance(plan, PlanFailure):
             return SimRequest(self.clock, now, error=str(plan))
+        return self._moving(free, plan, ahead)
+
+    def _moving(self, free: int, plan: MovePlan, ahead: tuple[int, float] | None) -> SimRequest:
+        """The free gripper's move along ``plan``, in simulated time."""
         path = plan.path
 
         def arrived() -> None:
@@ -174,7 +182,23 @@ class SimClimber:
             self._ring = None
             self._then = ahead
 
+        now = self.clock()
         return SimRequest(self.clock, now + self.arm.motion_s(self.arm.q, *path), on_done=arrived)
+
+    def shift_hold(self, toward: str, t: float) -> SimRequest:
+        now = self.clock()
+        free = 1 - self._root
+        if self._holding[free]:
+            return SimRequest(self.clock, now, error="the free gripper still holds: release it")
+        try:
+            ahead = (self._index(toward), float(t))
+        except KeyError as e:
+            return SimRequest(self.clock, now, error=str(e.args[0]))
+        held = self._at(self._root)
+        plan = self.plan_move(held.member, held.t, WIDE_TOLERANCE, ahead, kind="shift")
+        if isinstance(plan, PlanFailure):
+            return SimRequest(self.clock, now, error=f"shifting the hold: {plan}")
+        return self._moving(free, plan, ahead)
 
     def reachable_shifts(self) -> list[float]:
         here = self.at[1 - self._root]
@@ -201,7 +225,12 @@ class SimClimber:
         return here
 
     def plan_move(
-        self, index: int, t: float, tolerance: float, then: tuple[int, float] | None = None
+        self,
+        index: int,
+        t: float,
+        tolerance: float,
+        then: tuple[int, float] | None = None,
+        kind: str = "move",
     ) -> MovePlan | PlanFailure:
         """Plan the free gripper's step to member ``index`` near ``t``, leaving ``then``
         (member index, t) reachable (the robot does not move); the planning's wall time and
@@ -219,14 +248,20 @@ class SimClimber:
         )
         ok = isinstance(plan, MovePlan)
         reason = "" if ok else str(plan)
-        self.plans.append(PlanRecord(self.names[index], time.perf_counter() - t0, ok, reason))
+        name = self.names[index if then is None or kind == "move" else then[0]]
+        self.plans.append(PlanRecord(name, time.perf_counter() - t0, ok, reason, kind))
         return plan
 
     def _reachable_ring(self) -> Ring:
         if self._ring is None:
             here = self._at(1 - self._root)
+            t0 = time.perf_counter()
             self._ring = self.planner.ring(
                 self.arm.q.copy(), self._at(self._root), here, self._then
+            )
+            wall = time.perf_counter() - t0
+            self.plans.append(
+                PlanRecord(self.names[here.member], wall, bool(self._ring.route), "", "turns")
             )
         return self._ring
 
@@ -245,6 +280,8 @@ class SimClimber:
     def _log_hold(self) -> None:
         here = self._at(self._root)
         tm = self.tower.members[here.member]
+        if self.holds and self.holds[-1].member == tm.name:
+            return  # a shift of the hold along the same member: not a new member held
         p = self.planner.pose(here).position
         self.holds.append(
             Hold(

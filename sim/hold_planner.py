@@ -39,13 +39,17 @@ MIN_RETRACT_STEPS = 3
 """At least this many 25 mm steps back (75 mm) before the gripper may move sideways: the
 open fingers then clear the member."""
 SLIDE_M = 0.06
-"""A retreat's fallback: slide the open gripper this far along the member first."""
+"""A retreat's fallback: slide the open gripper this far (or twice) along the member
+first."""
 STEP_DEG = 10.0
 T_GRID = 0.05
 """Candidate holds along the member are this far apart (as a fraction of its length)."""
 T_MIN = 0.05
 DEFAULT_TOLERANCE = 0.25
 """How far from the mission's ``at`` the robot may hold, as a fraction of the member."""
+WIDE_TOLERANCE = 0.45
+"""How far a step looks along its member when no hold within the mission's tolerance
+leaves the next step a start."""
 IK_CANDIDATES = 80
 """Holds (t, approach) ranked best before inverse kinematics that get an IK search."""
 IK_STARTS = 6
@@ -57,11 +61,15 @@ check budget, about 6 s in all) before it gives up."""
 REVERSED_SIGNS = np.array([1.0, -1.0, 1.0, 1.0, 1.0, -1.0, 1.0])
 """Joints read from the other end: the yaw joints, whose axis the half turn between the
 grippers keeps, change sign."""
-LOOKAHEAD_IK = 16
-"""Holds on the next member that get an IK search in a look-ahead."""
-LOOKAHEAD_SEARCHES = 2
-LOOKAHEAD_BUDGET = 800
+LOOKAHEADS = 6
+"""Holds of a step whose look-ahead is weighed (the best of them with a path wins)."""
+LOOKAHEAD_HOLDS = 10
+"""Holds on the next member a look-ahead weighs (the first the arm reaches)."""
+LOOKAHEAD_SEARCHES = 3
+LOOKAHEAD_BUDGET = 1500
 """Validity checks a look-ahead's short search may spend."""
+TUCKS = 8
+"""Tucked poses a transfer may pass through (see :meth:`HoldPlanner._tucks`)."""
 MOTION_RAD = np.pi / 4
 """Joint travel (largest joint) from the start that costs as much as a whole tolerance's
 distance from the preferred ``t``: far configurations are often on another side of the
@@ -114,6 +122,8 @@ class MovePlan:
     score: float
     considered: int
     """Candidate holds weighed (after the gripper clearance test)."""
+    ahead: bool = True
+    """Whether the next step can start from the hold (see the look-ahead)."""
 
 
 @dataclass(frozen=True)
@@ -154,10 +164,9 @@ class HoldPlanner:
         self.tower, self.arm, self.gripper, self.rates = tower, arm, gripper, rates
         self.seed = seed
         self.motion = JointPlanner(arm) if planner is None else JointPlanner(arm, planner)
-        self.look = JointPlanner(arm, self.motion.planner, LOOKAHEAD_BUDGET)
-        """Short searches for the look-ahead at the next step."""
         self._searches_left = SEARCHES_PER_STEP
         self._standoff: dict[tuple[int, float], float] = {}
+        self._tucked_at: dict[tuple[Placement, bytes], list[Vec]] = {}
         self._ahead: dict[tuple[Placement, Placement, tuple[int, float] | None], bool] = {}
         """(member, frame angle) -> the palm's standoff from the member's axis (m)."""
 
@@ -189,15 +198,33 @@ class HoldPlanner:
     def name(self, index: int) -> str:
         return self.tower.members[index].name
 
-    # Parking.
+    # Tucked poses.
     def park(self, root: Placement) -> Vec:
         """A pose folding the free gripper clear of the truss (the robot's start)."""
-        rng = np.random.default_rng([self.seed, 1])
+        tucks = self._tucked(root, np.random.default_rng([self.seed, 1]), 1)
+        if not tucks:
+            raise RuntimeError("no collision-free pose to park the free gripper at the start")
+        return tucks[0]
+
+    def _tucks(self, root: Placement) -> list[Vec]:
+        """Poses tucking the free gripper in clear of the truss near the holding one: a
+        transfer tries two straight moves through one of them before it searches (from
+        deep among the members, the way out is often the way in, then round)."""
+        key = (root, self.arm.root.position.tobytes())
+        if key not in self._tucked_at:
+            rng = np.random.default_rng([self.seed, root.member, round(root.angle_deg) % 360, 2])
+            self._tucked_at = {key: self._tucked(root, rng, TUCKS)}
+        return self._tucked_at[key]
+
+    def _tucked(self, root: Placement, rng: np.random.Generator, n: int) -> list[Vec]:
+        found: list[Vec] = []
         for scale in np.linspace(0.2, 1.0, 40):
             q = np.asarray(rng.uniform(-self.arm.limits, self.arm.limits) * scale, np.float64)
             if self.arm.collision(q, self.allowed(root, None)) is None:
-                return q
-        raise RuntimeError("no collision-free pose to park the free gripper at the start")
+                found.append(q)
+                if len(found) >= n:
+                    break
+        return found
 
     # A step to another member.
     def plan_move(
@@ -215,7 +242,14 @@ class HoldPlanner:
         ``then`` (member, t) is the step after, which the hold should leave reachable."""
         step = f"move to {self.name(index)} at t = {t:.2f}"
         with self.arm.kept():
-            return self._plan_move(q0, root, free, index, t, tolerance, attempt, step, then)
+            plan = self._plan_move(q0, root, free, index, t, tolerance, attempt, step, then)
+            if (isinstance(plan, MovePlan) and plan.ahead) or tolerance >= WIDE_TOLERANCE:
+                return plan
+            # No hold near t leaves the next step a start: look further along the member.
+            wide = self._plan_move(q0, root, free, index, t, WIDE_TOLERANCE, attempt, step, then)
+            if isinstance(wide, MovePlan) and (wide.ahead or not isinstance(plan, MovePlan)):
+                return wide
+            return plan
 
     def _plan_move(
         self,
@@ -265,11 +299,12 @@ class HoldPlanner:
         t: float,
         tolerance: float,
         attempt: int,
-        ranked_limit: int = IK_CANDIDATES,
         starts: int = IK_STARTS,
+        wanted: int | None = None,
     ) -> tuple[int, list[_Candidate]]:
         """Holds on member ``index`` near ``t`` the arm reaches from ``start`` (every IK
-        branch), best first, and how many (t, approach) pairs passed the cheap tests."""
+        branch of the ``IK_CANDIDATES`` best (t, approach) pairs, or until ``wanted`` are
+        found), best first, and how many pairs passed the cheap tests."""
         near = self.allowed(root, index)
         root_pose = self.pose(root)
         member = self.tower.members[index]
@@ -289,7 +324,9 @@ class HoldPlanner:
                 ranked.append((score, tt, float(angle)))
         ranked.sort()
         candidates: list[_Candidate] = []
-        for pre, tt, angle in ranked[:ranked_limit]:
+        for pre, tt, angle in ranked[:IK_CANDIDATES]:
+            if wanted is not None and len(candidates) >= wanted:
+                break
             target = self.pose(Placement(index, tt, angle))
             seed = (self.seed * 7919 + index * 131 + round(angle) + attempt) % 2**31
             for q in self.arm.solutions(target, start, near, starts=starts, seed=seed):
@@ -335,27 +372,36 @@ class HoldPlanner:
                 FailureKind.NO_APPROACH, name, step, f"{len(candidates)} holds tried"
             )
         free_set = self.allowed(root, None)
-        # Those a straight joint move reaches first, then by score; a hold from which the
-        # next step cannot start is kept only in case no other has a path.
+        # Those with a path known (a look-ahead's) or a straight joint move first, then by
+        # score; a hold from which the next step cannot start is kept only in case no other
+        # has a path.
         ordered = sorted(
-            viable, key=lambda v: arm.path_collision(start, v[2][-1], free_set) is not None
+            viable,
+            key=lambda v: (
+                not (
+                    self.motion.known(start, v[2][-1], free_set)
+                    or arm.path_collision(start, v[2][-1], free_set) is None
+                )
+            ),
         )
         fallback: MovePlan | None = None
+        looked = 0
         for c, p, approach in ordered:
             if self._searches_left <= 0:
                 break
-            ahead = free is None or self._next_step_ok(c.q, p, root, then)
+            ahead = free is None or (looked < LOOKAHEADS and self._next_step_ok(c.q, p, root, then))
+            looked += 1
             if not ahead and fallback is not None:
                 continue
             self._searches_left -= 1
             seed = (self.seed * 104729 + index * 997 + round(c.angle) + 7 * attempt) % 2**31
-            transfer = self.motion.plan(start, approach[-1], free_set, seed)
+            transfer = self.motion.plan(start, approach[-1], free_set, seed, vias=self._tucks(root))
             if transfer.path is None:
                 continue
-            plan = MovePlan(p, [*transfer.path, *approach[::-1][1:], c.q], c.score, considered)
+            path = [*transfer.path, *approach[::-1][1:], c.q]
             if ahead:
-                return plan
-            fallback = plan
+                return MovePlan(p, path, c.score, considered)
+            fallback = MovePlan(p, path, c.score, considered, ahead=False)
         if fallback is not None:
             log.info("%s: no hold with a path leaves the next step a start", step)
             return fallback
@@ -418,9 +464,10 @@ class HoldPlanner:
         ways: list[list[Pose]] = []
         for w in (y, y + 0.7 * z, y - 0.7 * z, y + 0.7 * x, y - 0.7 * x):
             ways.append([Pose(here.position + RETRACT_M * w / np.linalg.norm(w), here.rotation)])
-        for s in (1.0, -1.0):
-            slid = Pose(here.position + s * SLIDE_M * z, here.rotation)
-            ways.append([slid, slid.backed_off(RETRACT_M)])
+        for slide in (SLIDE_M, 2 * SLIDE_M):
+            for s in (1.0, -1.0):
+                slid = Pose(here.position + s * slide * z, here.rotation)
+                ways.append([slid, slid.backed_off(RETRACT_M)])
         return ways
 
     def retreats(self, q0: Vec, root: Placement, free: Placement) -> Iterator[list[Vec]]:
@@ -477,17 +524,24 @@ class HoldPlanner:
         """A quick look at the next step: a hold on member ``index`` near ``t`` with a
         straight approach, and a joint path there (a straight move or a short search)."""
         _, candidates = self._candidates(
-            start, root, index, t, DEFAULT_TOLERANCE, 0, LOOKAHEAD_IK, starts=2
+            start, root, index, t, DEFAULT_TOLERANCE, 0, starts=3, wanted=LOOKAHEAD_HOLDS
         )
         near, free_set = self.allowed(root, index), self.allowed(root, None)
         tried = 0
+        seen: list[Vec] = []
         for c in candidates:
+            if any(np.abs(c.q - q).max() < DISTINCT_RAD for q in seen):
+                continue
+            seen.append(c.q)
             approach = self._approach(c.q, self.pose(Placement(index, c.t, c.angle)), near, root)
             if approach is None:
                 continue
             if self.arm.path_collision(start, approach[-1], free_set) is None:
                 return True
-            if self.look.plan(start, approach[-1], free_set, seed=index).path is not None:
+            look = self.motion.plan(
+                start, approach[-1], free_set, index, LOOKAHEAD_BUDGET, self._tucks(root)
+            )
+            if look.path is not None:
                 return True
             tried += 1
             if tried >= LOOKAHEAD_SEARCHES:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import itertools
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -93,19 +93,40 @@ class JointPlanner:
         self.arm, self.planner, self.budget = arm, planner, budget
         self.searches: list[Search] = []
         """Every query that needed a search, in order."""
+        self._solved: dict[tuple[object, ...], list[Vec]] = {}
 
-    def plan(self, q0: Vec, q1: Vec, allowed: set[tuple[int, int]], seed: int = 0) -> MotionResult:
+    def plan(
+        self,
+        q0: Vec,
+        q1: Vec,
+        allowed: set[tuple[int, int]],
+        seed: int = 0,
+        budget: int | None = None,
+        vias: Sequence[Vec] = (),
+    ) -> MotionResult:
         """A path q0 -> q1 touching nothing but ``allowed``: the straight line when it is
-        clear, else OMPL's search, simplified; its path is checked again joint by joint."""
+        clear, or two straight moves through one of ``vias`` (say, poses tucking the arm in
+        clear of the truss), else OMPL's search (within ``budget`` checks, default the
+        planner's), simplified; its path is checked again joint by joint. A query solved
+        before (a look-ahead's, say) is answered with the same path."""
         t0 = time.perf_counter()
         arm = self.arm
         if arm.path_collision(q0, q1, allowed) is None:
             return MotionResult([q1], 0, time.perf_counter() - t0)
+        key = self._key(q0, q1, allowed)
+        if key in self._solved:
+            return MotionResult(self._solved[key], 0, time.perf_counter() - t0)
+        for via in vias:
+            if (
+                arm.path_collision(q0, via, allowed) is None
+                and arm.path_collision(via, q1, allowed) is None
+            ):
+                return MotionResult([via, q1], 0, time.perf_counter() - t0)
         spent = 0
         path = None
         for attempt in range(VERIFY_ATTEMPTS):
             with arm.kept():
-                path, checks = self._search(q0, q1, allowed, seed + attempt)
+                path, checks = self._search(q0, q1, allowed, seed + attempt, budget or self.budget)
             spent += checks
             if path is None or all(
                 arm.path_collision(a, b, allowed) is None for a, b in itertools.pairwise(path)
@@ -121,10 +142,23 @@ class JointPlanner:
                 arm.root, q0.copy(), q1.copy(), frozenset(allowed), path is not None, spent, wall
             )
         )
+        if path is not None:
+            self._solved[key] = path[1:]
         return MotionResult(None if path is None else path[1:], spent, wall)
 
+    def known(self, q0: Vec, q1: Vec, allowed: set[tuple[int, int]]) -> bool:
+        """Whether a search has solved this query already (from the arm's root now)."""
+        return self._key(q0, q1, allowed) in self._solved
+
+    def _key(self, q0: Vec, q1: Vec, allowed: set[tuple[int, int]]) -> tuple[object, ...]:
+        root = self.arm.root
+        return (
+            np.round(np.concatenate([root.position, root.rotation.ravel(), q0, q1]), 9).tobytes(),
+            frozenset(allowed),
+        )
+
     def _search(
-        self, q0: Vec, q1: Vec, allowed: set[tuple[int, int]], seed: int
+        self, q0: Vec, q1: Vec, allowed: set[tuple[int, int]], seed: int, budget: int
     ) -> tuple[list[Vec] | None, int]:
         arm = self.arm
         n = len(q0)
@@ -154,7 +188,6 @@ class JointPlanner:
             planner.setRange(RANGE_RAD)
         setup.setPlanner(planner)
         deadline = time.perf_counter() + WALL_CAP_S
-        budget = self.budget
 
         def spent() -> bool:
             return checks[0] >= budget or time.perf_counter() > deadline

@@ -43,6 +43,12 @@ class Climber(Protocol):
         t, when the route's next member is known)."""
         ...
 
+    def shift_hold(self, toward: str, t: float) -> Request:
+        """Move the open free gripper to another hold on the member the robot holds, chosen
+        so that the step to ``toward`` (at ``t``) can start once the load is on it: how a
+        climber shuffles along a member when the next one is out of reach from here."""
+        ...
+
     def plan_route(
         self, goal: str, avoid: Sequence[tuple[str, str]] = ()
     ) -> list[tuple[str, float]] | None:
