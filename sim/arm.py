@@ -58,9 +58,14 @@ class ArmGeometry:
 
 N_JOINTS = 7
 TIP = N_JOINTS  # link index of the tip gripper (fixed to the last roll link)
+_JOINTS = list(range(N_JOINTS))
 POS_TOL_M = 0.002
 ANGLE_TOL_RAD = np.deg2rad(1.5)
+CONVERGED_M, CONVERGED_RAD = 0.0003, np.deg2rad(0.3)
+"""IK stops refining once this near the target (a quarter of the tolerance or less)."""
 PATH_STEP_RAD = np.deg2rad(4.0)
+LINE_STARTS = 4
+"""A straight line's step that leaves the arm's branch tries this many other starts."""
 CLEARANCE_M = 0.005
 SELF_PAIRS = tuple((i, j) for i in range(8) for j in range(i + 3, 8))
 """Capsules (root gripper, six links, tip gripper) that can fold onto each other: those
@@ -189,8 +194,12 @@ class Arm:
             self.set_joints(q)
 
     def set_joints(self, q: Vec) -> None:
-        for j, v in enumerate(q):
-            pb.resetJointState(self.body, j, float(v), 0.0, physicsClientId=self.client)
+        pb.resetJointStatesMultiDof(
+            self.body,
+            _JOINTS,
+            targetValues=[[float(v)] for v in q],
+            physicsClientId=self.client,
+        )
         self.q = np.asarray(q, dtype=np.float64).copy()
 
     def tip_pose(self, q: Vec | None = None) -> Pose:
@@ -254,6 +263,8 @@ class Arm:
                 raw = np.asarray(sol[:N_JOINTS])
                 q = near + (raw - near + np.pi) % (2 * np.pi) - np.pi
                 self.set_joints(q)
+                if self._at(target, CONVERGED_M, CONVERGED_RAD):
+                    break  # converged well inside the tolerance: no more rounds
             if np.any(np.abs(q) > self.limits) or not self._at(target):
                 continue
             if any(np.abs(q - f).max() < 1e-3 for f in found):
@@ -288,7 +299,7 @@ class Arm:
             target = Pose(p, end.rotation)
             # The nearest answer first; else swing the elbow to another clear answer.
             options = self.solutions(target, q, allowed, starts=1) or self.solutions(
-                target, q, allowed, seed=k
+                target, q, allowed, starts=LINE_STARTS, seed=k
             )
             clear = [o for o in options if self.path_collision(q, o, allowed) is None]
             if not clear:
@@ -297,12 +308,12 @@ class Arm:
             path.append(q)
         return path
 
-    def _at(self, target: Pose) -> bool:
+    def _at(self, target: Pose, tol_m: float = POS_TOL_M, tol_rad: float = ANGLE_TOL_RAD) -> bool:
         pose = self.tip_pose()
-        if np.linalg.norm(pose.position - target.position) > POS_TOL_M:
+        if np.linalg.norm(pose.position - target.position) > tol_m:
             return False
         cos = (np.trace(pose.rotation.T @ target.rotation) - 1) / 2
-        return bool(np.arccos(np.clip(cos, -1.0, 1.0)) <= ANGLE_TOL_RAD)
+        return bool(np.arccos(np.clip(cos, -1.0, 1.0)) <= tol_rad)
 
     def collision(self, q: Vec, allowed: set[tuple[int, int]]) -> str | None:
         """What the robot at ``q`` hits, or None. ``allowed`` holds (link, member index)

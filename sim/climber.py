@@ -115,8 +115,6 @@ class SimClimber:
         self.denied = 0
         self.plans: list[PlanRecord] = []
         self._ring: Ring | None = None
-        self._then: tuple[int, float] | None = None
-        """The step after the free gripper's, which its turns must leave reachable."""
         self.arm.set_root(self.planner.pose(self._at(0)))
         self.holds: list[Hold] = []
         self._log_hold()
@@ -170,9 +168,9 @@ class SimClimber:
         plan = self.plan_move(index, t, tolerance, ahead)
         if isinstance(plan, PlanFailure):
             return SimRequest(self.clock, now, error=str(plan))
-        return self._moving(free, plan, ahead)
+        return self._moving(free, plan)
 
-    def _moving(self, free: int, plan: MovePlan, ahead: tuple[int, float] | None) -> SimRequest:
+    def _moving(self, free: int, plan: MovePlan) -> SimRequest:
         """The free gripper's move along ``plan``, in simulated time."""
         path = plan.path
 
@@ -180,7 +178,6 @@ class SimClimber:
             self.arm.set_joints(path[-1])
             self.at[free] = plan.placement
             self._ring = None
-            self._then = ahead
 
         now = self.clock()
         return SimRequest(self.clock, now + self.arm.motion_s(self.arm.q, *path), on_done=arrived)
@@ -198,7 +195,7 @@ class SimClimber:
         plan = self.plan_move(held.member, held.t, WIDE_TOLERANCE, ahead, kind="shift")
         if isinstance(plan, PlanFailure):
             return SimRequest(self.clock, now, error=f"shifting the hold: {plan}")
-        return self._moving(free, plan, ahead)
+        return self._moving(free, plan)
 
     def reachable_shifts(self) -> list[float]:
         here = self.at[1 - self._root]
@@ -256,9 +253,7 @@ class SimClimber:
         if self._ring is None:
             here = self._at(1 - self._root)
             t0 = time.perf_counter()
-            self._ring = self.planner.ring(
-                self.arm.q.copy(), self._at(self._root), here, self._then
-            )
+            self._ring = self.planner.ring(self.arm.q.copy(), self._at(self._root), here)
             wall = time.perf_counter() - t0
             self.plans.append(
                 PlanRecord(self.names[here.member], wall, bool(self._ring.route), "", "turns")

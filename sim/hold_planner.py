@@ -52,7 +52,9 @@ WIDE_TOLERANCE = 0.45
 leaves the next step a start."""
 IK_CANDIDATES = 80
 """Holds (t, approach) ranked best before inverse kinematics that get an IK search."""
-IK_STARTS = 6
+IK_STARTS = 4
+IK_WANTED = 40
+"""A step stops its IK search once it has this many arm configurations to weigh."""
 PLANNED = 12
 """Ranked candidates whose approach and look-ahead are checked."""
 SEARCHES_PER_STEP = 8
@@ -167,7 +169,7 @@ class HoldPlanner:
         self._searches_left = SEARCHES_PER_STEP
         self._standoff: dict[tuple[int, float], float] = {}
         self._tucked_at: dict[tuple[Placement, bytes], list[Vec]] = {}
-        self._ahead: dict[tuple[Placement, Placement, tuple[int, float] | None], bool] = {}
+        self._ahead: dict[tuple[Placement, Placement], bool] = {}
         """(member, frame angle) -> the palm's standoff from the member's axis (m)."""
 
     # Frames and collision sets.
@@ -352,7 +354,9 @@ class HoldPlanner:
         name = self.name(index)
         arm = self.arm
         near = self.allowed(root, index)
-        considered, candidates = self._candidates(start, root, index, t, tolerance, attempt)
+        considered, candidates = self._candidates(
+            start, root, index, t, tolerance, attempt, wanted=IK_WANTED
+        )
         if not considered:
             return PlanFailure(FailureKind.NO_REACH, name, step, "every approach touches the truss")
         if not candidates:
@@ -510,14 +514,12 @@ class HoldPlanner:
         finally:
             arm.set_root(old_root)
 
-    def _ahead_cached(
-        self, q: Vec, p: Placement, root: Placement, then: tuple[int, float] | None
-    ) -> bool:
-        """:meth:`_next_step_ok`, remembered per hold while the robot holds ``root`` (the
-        ring is swept again after every turn)."""
-        key = (p, root, then)
+    def _ahead_cached(self, q: Vec, p: Placement, root: Placement) -> bool:
+        """:meth:`_next_step_ok` without a next member, remembered per hold while the robot
+        holds ``root`` (the ring is swept again after every turn)."""
+        key = (p, root)
         if key not in self._ahead:
-            self._ahead[key] = self._next_step_ok(q, p, root, then)
+            self._ahead[key] = self._next_step_ok(q, p, root)
         return self._ahead[key]
 
     def _reaches(self, start: Vec, root: Placement, index: int, t: float) -> bool:
@@ -549,13 +551,13 @@ class HoldPlanner:
         return False
 
     # Turns about the member the free gripper is at.
-    def ring(
-        self, q_here: Vec, root: Placement, here: Placement, then: tuple[int, float] | None = None
-    ) -> Ring:
+    def ring(self, q_here: Vec, root: Placement, here: Placement) -> Ring:
         """Sweep the backed-off pose round the member both ways from the current approach,
         as far as the arm goes without touching the truss; the turns kept are those with a
-        straight approach whose hold leaves the next step a start, to ``then`` when given
-        (the recognition's regrasps may end the step at any of them)."""
+        straight approach whose hold leaves the other gripper room to back off (the
+        recognition's regrasps may end the step at any of them; the next member is not
+        weighed here, which would cost seconds a turn: a hold from which it is out of reach
+        is left by shifting along the member)."""
         arm = self.arm
         ring = Ring()
         near = self.allowed(root, here.member)
@@ -581,8 +583,8 @@ class HoldPlanner:
                     closing = arm.line(pre, back, target, near)
                     if len(closing) < STRAIGHT_STEPS:
                         continue  # passed on the way round: no straight approach here
-                    if not self._ahead_cached(closing[-1], placed, root, then):
-                        continue  # a hold here would leave the next step no start
+                    if not self._ahead_cached(closing[-1], placed, root):
+                        continue  # a hold here would leave the other gripper stuck
                     ring.route[angle], ring.grasp[angle] = route, closing
         return ring
 
