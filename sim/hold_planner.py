@@ -58,8 +58,8 @@ IK_WANTED = 40
 PLANNED = 12
 """Ranked candidates whose approach and look-ahead are checked."""
 SEARCHES_PER_STEP = 8
-"""Joint-path searches a step may spend over every way off the old member (with OMPL's
-check budget, about 6 s in all) before it gives up."""
+"""Joint-path searches a step may spend over every way off the old member and the wider
+look along its member (with OMPL's check budget, about 6 s in all) before it gives up."""
 REVERSED_SIGNS = np.array([1.0, -1.0, 1.0, 1.0, 1.0, -1.0, 1.0])
 """Joints read from the other end: the yaw joints, whose axis the half turn between the
 grippers keeps, change sign."""
@@ -169,7 +169,7 @@ class HoldPlanner:
         self._searches_left = SEARCHES_PER_STEP
         self._standoff: dict[tuple[int, float], float] = {}
         self._tucked_at: dict[tuple[Placement, bytes], list[Vec]] = {}
-        self._ahead: dict[tuple[Placement, Placement], bool] = {}
+        self._ahead: dict[tuple[Placement, Placement, bytes], bool] = {}
         """(member, frame angle) -> the palm's standoff from the member's axis (m)."""
 
     # Frames and collision sets.
@@ -243,6 +243,7 @@ class HoldPlanner:
         """The best hold on member ``index`` near ``t`` and the path there from ``q0``;
         ``then`` (member, t) is the step after, which the hold should leave reachable."""
         step = f"move to {self.name(index)} at t = {t:.2f}"
+        self._searches_left = SEARCHES_PER_STEP  # shared by the wider look below
         with self.arm.kept():
             plan = self._plan_move(q0, root, free, index, t, tolerance, attempt, step, then)
             if (isinstance(plan, MovePlan) and plan.ahead) or tolerance >= WIDE_TOLERANCE:
@@ -271,7 +272,6 @@ class HoldPlanner:
         else:
             ways = self.retreats(q0, root, free)
         first_failure: PlanFailure | None = None
-        self._searches_left = SEARCHES_PER_STEP
         for back in ways:
             start = back[-1] if back else q0
             result = self._plan_from(start, root, free, index, t, tolerance, attempt, step, then)
@@ -388,14 +388,20 @@ class HoldPlanner:
                 )
             ),
         )
-        fallback: MovePlan | None = None
+        # Paths are searched for holds of the best look-ahead grade found so far: the next
+        # step can start and reach ``then`` (2), can only start (1: it may have to shift
+        # along the member), or the gripper left behind cannot back off (0).
+        fallback: tuple[int, MovePlan] | None = None
         looked = 0
         for c, p, approach in ordered:
             if self._searches_left <= 0:
                 break
-            ahead = free is None or (looked < LOOKAHEADS and self._next_step_ok(c.q, p, root, then))
-            looked += 1
-            if not ahead and fallback is not None:
+            if free is None:
+                grade = 2
+            else:
+                grade = self._lookahead(c.q, p, root, then, looked < LOOKAHEADS)
+                looked += int(grade > 0 and then is not None)
+            if fallback is not None and grade <= fallback[0]:
                 continue
             self._searches_left -= 1
             seed = (self.seed * 104729 + index * 997 + round(c.angle) + 7 * attempt) % 2**31
@@ -403,12 +409,13 @@ class HoldPlanner:
             if transfer.path is None:
                 continue
             path = [*transfer.path, *approach[::-1][1:], c.q]
-            if ahead:
-                return MovePlan(p, path, c.score, considered)
-            fallback = MovePlan(p, path, c.score, considered, ahead=False)
+            plan = MovePlan(p, path, c.score, considered, ahead=grade == 2)
+            if grade == 2:
+                return plan
+            fallback = (grade, plan)
         if fallback is not None:
-            log.info("%s: no hold with a path leaves the next step a start", step)
-            return fallback
+            log.info("%s: the best hold with a path has look-ahead grade %d", step, fallback[0])
+            return fallback[1]
         return PlanFailure(FailureKind.NO_PATH, name, step, f"{len(viable)} holds weighed")
 
     def _within_reach(self, root: Pose, target: Pose) -> bool:
@@ -492,12 +499,24 @@ class HoldPlanner:
                 if result.path is not None:
                     yield result.path
 
-    def _next_step_ok(
-        self, q: Vec, p: Placement, root: Placement, then: tuple[int, float] | None = None
-    ) -> bool:
-        """Whether, once the load is on the hold ``p`` at ``q``, the next step can start:
-        the gripper left on the old root member backs off it along a straight way, and
-        with ``then`` (member, t) it reaches a hold there from the backed-off pose."""
+    def _next_step_ok(self, q: Vec, p: Placement, root: Placement) -> bool:
+        """Whether, once the load is on the hold ``p`` at ``q``, the gripper left on the
+        old root member can back off it along a straight way (the next step's start)."""
+        return self._lookahead(q, p, root, None, False) == 2
+
+    def _lookahead(
+        self,
+        q: Vec,
+        p: Placement,
+        root: Placement,
+        then: tuple[int, float] | None,
+        reach: bool,
+    ) -> int:
+        """How well the next step can start from the hold ``p`` at ``q``, once the load is
+        on it: 0 when the gripper left on the old root member cannot back off it along a
+        straight way; 2 when it can and, with ``then`` (member, t) and ``reach``, a hold
+        there is reached from the backed-off pose; 1 when it can but that is not so (or
+        not looked at)."""
         arm = self.arm
         old_root = arm.root
         new_root = arm.tip_pose(q)
@@ -509,15 +528,18 @@ class HoldPlanner:
             for way in self._ways(here):
                 back = self._line_through(q_rev, here, way, near)
                 if back is not None and self.clear(back[-1], p):
-                    return then is None or self._reaches(back[-1], p, *then)
-            return False
+                    if then is None:
+                        return 2
+                    return 2 if reach and self._reaches(back[-1], p, *then) else 1
+            return 0
         finally:
             arm.set_root(old_root)
 
     def _ahead_cached(self, q: Vec, p: Placement, root: Placement) -> bool:
-        """:meth:`_next_step_ok` without a next member, remembered per hold while the robot
-        holds ``root`` (the ring is swept again after every turn)."""
-        key = (p, root)
+        """:meth:`_next_step_ok` without a next member, remembered per hold and arm
+        configuration while the robot holds ``root`` (the ring is swept again after every
+        turn)."""
+        key = (p, root, np.round(q, 9).tobytes())
         if key not in self._ahead:
             self._ahead[key] = self._next_step_ok(q, p, root)
         return self._ahead[key]
