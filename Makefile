@@ -47,8 +47,11 @@ bench: env
 	$(BIN)/python bench/bench_recognition.py
 	$(BIN)/python bench/bench_zenoh.py
 	$(BIN)/python bench/bench_climb.py
+	$(BIN)/python bench/bench_planners.py
+	$(BIN)/python bench/bench_missions.py --out bench-missions
+	$(BIN)/python bench/bench_tower_reach.py
 	$(BIN)/python bench/bench_designer.py
 	$(BIN)/python bench/bench_tolerance.py
 
 clean:
-	rm -rf $(VENV) build *.egg-info $(DEMO_DIR)
+	rm -rf $(VENV) build *.egg-info $(DEMO_DIR) bench-missions

@@ -1,7 +1,9 @@
 """How often climbing missions complete, and what planning costs. Prints; asserts nothing.
 
-    python bench/bench_missions.py --model set3.model [--seeds 50] [--generated 40]
+    python bench/bench_missions.py [--model set3.model] [--seeds 50] [--generated 40]
                                    [--workers 2] [--out bench-missions]
+
+Without ``--model``, set 3 is collected (10 grasps a pair) and a model trained on it.
 
 - ``missions/tower_inspection.yaml`` over seeds 0..N-1;
 - generated towers (3-5 levels, set-3 profiles, seed k) with generated routes of 6-10
@@ -22,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from bench_data import set3_dataset
 
 from trusstouch.bt.missions import load_mission
 from trusstouch.bt.runner import check_climber_log, run_mission
@@ -29,7 +32,7 @@ from trusstouch.sim.climber import SimClimber
 from trusstouch.sim.tower_gen import generate_route, generate_tower
 from trusstouch.sim.truss import load_tower
 from trusstouch.skills.catalogue import load_catalogue
-from trusstouch.skills.model import TactileModel
+from trusstouch.skills.model import TactileModel, train_model
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSION = ROOT / "missions" / "tower_inspection.yaml"
@@ -113,13 +116,16 @@ def _generated(out: Path, n: int) -> list[tuple[str, str, str, int]]:
 
 def main() -> None:
     p = argparse.ArgumentParser()
-    p.add_argument("--model", type=Path, required=True)
+    p.add_argument("--model", type=Path, help="model file (default: train one on set 3)")
     p.add_argument("--seeds", type=int, default=50)
     p.add_argument("--generated", type=int, default=40)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--out", type=Path, default=Path("bench-missions"))
     args = p.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.model is None:
+        args.model = args.out / "set3.model"
+        train_model(set3_dataset(None), seed=0, n_jobs=1).save(args.model)
     jobs = [("tower_inspection", f"seed {s}", str(MISSION), s) for s in range(args.seeds)]
     jobs += _generated(args.out, args.generated)
     outcomes: list[Outcome] = []
