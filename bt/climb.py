@@ -293,11 +293,17 @@ def _hold_securely(timeout_s: float) -> py_trees.behaviour.Behaviour:
 
 
 def _move_or_shift(
-    member: str, at: float, tolerance: float, then: tuple[str, float] | None, timeout_s: float
+    member: str,
+    at: float,
+    tolerance: float,
+    then: tuple[str, float] | None,
+    timeout_s: float,
+    detour: dict[str, Any] | None,
 ) -> py_trees.behaviour.Behaviour:
     """Move the free gripper to ``member``; when there is no way from here, shift the hold
     along the held member first (grasp there, hold securely, move the load onto it), then
-    move."""
+    move; failing that, with ``detour`` (the recognition's parameters), climb a route to a
+    member from which there is a way, then move."""
 
     def move(title: str) -> MoveFreeGripper:
         return MoveFreeGripper(title, member, at, tolerance, then, timeout_s)
@@ -313,9 +319,22 @@ def _move_or_shift(
             move("Move the free gripper again"),
         ],
     )
-    return py_trees.composites.Selector(
-        "Move, or shift and move", memory=True, children=[move("Move the free gripper"), shift]
-    )
+    ways: list[py_trees.behaviour.Behaviour] = [move("Move the free gripper"), shift]
+    if detour is not None:
+        # Imported here: the route skill builds its steps with this module's subtree.
+        from trusstouch.bt.route import ClimbRoute
+
+        around = ClimbRoute(
+            f"Detour towards {member}", member, None, tolerance, 2, detour, stop_short=True
+        )
+        ways.append(
+            py_trees.composites.Sequence(
+                "Detour, then move",
+                memory=True,
+                children=[around, move("Move the free gripper after the detour")],
+            )
+        )
+    return py_trees.composites.Selector("Move, shift or detour", memory=True, children=ways)
 
 
 def create_climb_to_member(
@@ -331,6 +350,7 @@ def create_climb_to_member(
     budget: int = 8,
     timeout_s: float = 30.0,
     seed: int = 0,
+    detour: bool = True,
 ) -> py_trees.behaviour.Behaviour:
     """Climb to ``member`` at ``at`` along it (0..1), or as near as the robot finds a good
     hold within ``tolerance`` (a fraction of the member's length). ``then`` (at
@@ -338,9 +358,18 @@ def create_climb_to_member(
     step can start from it (in a mission, a ``climb_to_member`` followed by another in the
     same sequence looks ahead to it). ``expect`` overrides the profile the climber's map
     gives the member. When the first look does not find the mapped profile (or fails), the
-    robot opens and looks again, to ``LOOK_AGAIN_CONFIDENCE``."""
+    robot opens and looks again, to ``LOOK_AGAIN_CONFIDENCE``. With ``detour``, a step with
+    no way to the member (even after shifting the hold) climbs a route of other members,
+    each recognised and checked like this one, to where there is a way."""
     if not member:
         raise ValueError("climb_to_member needs a member to climb to")
+    recognition = {
+        "policy": policy,
+        "confidence": confidence,
+        "budget": budget,
+        "timeout_s": timeout_s,
+        "seed": seed,
+    }
     if not 0.0 <= at <= 1.0 or not 0.0 < tolerance <= 0.5:
         raise ValueError(f"climb_to_member: at {at} must be in [0, 1], tolerance in (0, 0.5]")
     looks = [
@@ -371,7 +400,12 @@ def create_climb_to_member(
         children=[
             StartStep(),
             _move_or_shift(
-                member, at, tolerance, None if then is None else (then, then_at), timeout_s
+                member,
+                at,
+                tolerance,
+                None if then is None else (then, then_at),
+                timeout_s,
+                recognition if detour else None,
             ),
             py_trees.composites.Selector(
                 "Recognise the mapped member", memory=True, children=looks

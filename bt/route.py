@@ -53,10 +53,14 @@ class ClimbRoute(py_trees.decorators.Decorator):
         tolerance: float,
         replans: int,
         step: dict[str, Any],
+        stop_short: bool = False,
     ) -> None:
         super().__init__(name=name, child=_PlanRoute("Plan the route"))
         self.goal, self.at, self.tolerance, self.replans = goal, at, tolerance, replans
         self.step = step
+        self.stop_short = stop_short
+        """Stop at the member before the goal, by another way than the direct step (a
+        Climb-to-member's detour, which then steps to the goal itself)."""
         self.bb = self.attach_blackboard_client(name=name, namespace=CLIMB)
         for key in ("route", "failure"):
             self.bb.register_key(key, access=Access.WRITE)
@@ -103,6 +107,9 @@ class ClimbRoute(py_trees.decorators.Decorator):
             self.feedback_message = why
             self._publish()
             return Status.FAILURE
+        if self.stop_short and len(route) == 2 and (route[0][0], self.goal) not in self.avoid:
+            self.avoid.append((route[0][0], self.goal))  # the step that failed: go round
+            return self._plan()
         self.here = route[0][0]
         self.remaining = route[1:]
         self.planned.append([m for m, _ in route])
@@ -114,6 +121,10 @@ class ClimbRoute(py_trees.decorators.Decorator):
         return self._next()
 
     def _next(self) -> Status:
+        if self.stop_short and len(self.remaining) == 1:
+            self.feedback_message = f"{self.goal} is next"
+            self._publish()
+            return Status.SUCCESS
         member, t = self.remaining.pop(0)
         if member == self.goal and self.at is not None:
             t = self.at
@@ -129,6 +140,7 @@ class ClimbRoute(py_trees.decorators.Decorator):
                 tolerance=tolerance,
                 then=then[0],
                 then_at=then[1],
+                detour=False,
                 seed=int(self.step.get("seed", 0)) + tries,
                 **{k: v for k, v in self.step.items() if k != "seed"},
             )
