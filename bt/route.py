@@ -23,7 +23,7 @@ from typing import Any
 import py_trees
 from py_trees.common import Access, Status
 
-from trusstouch.bt.behaviours import Release
+from trusstouch.bt.behaviours import NAMESPACE, Release
 from trusstouch.bt.climb import CLIMB, climber_of, create_climb_to_member
 from trusstouch.skills.climber_interface import Climber
 
@@ -64,6 +64,8 @@ class ClimbRoute(py_trees.decorators.Decorator):
         self.bb = self.attach_blackboard_client(name=name, namespace=CLIMB)
         for key in ("route", "failure"):
             self.bb.register_key(key, access=Access.WRITE)
+        self.recognition = self.attach_blackboard_client(name=f"{name} reader", namespace=NAMESPACE)
+        self.recognition.register_key("failure", access=Access.WRITE)
         self.climber: Climber | None = None
         self.kwargs: dict[str, Any] = {}
 
@@ -121,6 +123,9 @@ class ClimbRoute(py_trees.decorators.Decorator):
         return self._next()
 
     def _next(self) -> Status:
+        # A step's failure is read from these keys: clear what an earlier step left there.
+        self.bb.failure = None
+        self.recognition.failure = None
         if self.stop_short and len(self.remaining) == 1:
             self.feedback_message = f"{self.goal} is next"
             self._publish()
@@ -164,7 +169,9 @@ class ClimbRoute(py_trees.decorators.Decorator):
                 self._publish()
                 return Status.SUCCESS
             return self._next()
-        reason = str(py_trees.blackboard.Blackboard.storage.get(f"{CLIMB}/failure", "failed"))
+        storage = py_trees.blackboard.Blackboard.storage
+        why = storage.get(f"{CLIMB}/failure") or storage.get(f"{NAMESPACE}/failure")
+        reason = str(why or "failed")
         self.failed.append({"from": self.here or "", "member": member, "reason": reason})
         self.tries[member] = self.tries.get(member, 0) + 1
         if reason.startswith(SAFETY) or len(self.failed) > self.replans:

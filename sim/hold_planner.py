@@ -389,8 +389,9 @@ class HoldPlanner:
             ),
         )
         # Paths are searched for holds of the best look-ahead grade found so far: the next
-        # step can start and reach ``then`` (2), can only start (1: it may have to shift
-        # along the member), or the gripper left behind cannot back off (0).
+        # step can start and reach ``then`` (2), or can only start (1: it may have to shift
+        # along the member); a hold the gripper left behind cannot back off from (0) is
+        # never taken.
         fallback: tuple[int, MovePlan] | None = None
         looked = 0
         for c, p, approach in ordered:
@@ -401,8 +402,8 @@ class HoldPlanner:
             else:
                 grade = self._lookahead(c.q, p, root, then, looked < LOOKAHEADS)
                 looked += int(grade > 0 and then is not None)
-            if fallback is not None and grade <= fallback[0]:
-                continue
+            if grade == 0 or (fallback is not None and grade <= fallback[0]):
+                continue  # a hold the other gripper cannot leave is a dead end: never
             self._searches_left -= 1
             seed = (self.seed * 104729 + index * 997 + round(c.angle) + 7 * attempt) % 2**31
             transfer = self.motion.plan(start, approach[-1], free_set, seed, vias=self._tucks(root))
@@ -414,7 +415,7 @@ class HoldPlanner:
                 return plan
             fallback = (grade, plan)
         if fallback is not None:
-            log.info("%s: the best hold with a path has look-ahead grade %d", step, fallback[0])
+            log.info("%s: no hold with a path reaches the next member from its start", step)
             return fallback[1]
         return PlanFailure(FailureKind.NO_PATH, name, step, f"{len(viable)} holds weighed")
 

@@ -4,6 +4,7 @@ reason; and over randomised runs the robot is never without a holding gripper.""
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -81,20 +82,25 @@ def test_the_mission_climbs_and_recognises_every_member(
     try:
         assert result.status == "SUCCESS", result.reason
         steps = result.results["/climb/steps"]
-        assert [s["member"] for s in steps] == ROUTE
+        climbed = [s["member"] for s in steps]
+        # The route's members in order; a detour may climb others between them.
+        remaining = iter(climbed)
+        assert all(member in remaining for member in ROUTE), climbed
         for step, hold in zip(steps, climber.holds[1:], strict=True):
+            assert step["member"] == hold.member
             assert step["recognised"] == hold.profile
             assert step["confidence"] >= 0.99
             assert 1 <= step["grasps"] <= 8
-        assert [h.member for h in climber.holds] == ["leg0", *ROUTE]
+        assert [h.member for h in climber.holds] == ["leg0", *climbed]
         assert climber.denied == 0  # the tree never asked for an unsafe opening
         assert watch.ticks == result.ticks
         assert len(set(watch.roots)) == 2  # the load changed hands
+        route = [(m, 0.5) for m in ROUTE]
         page = write_tower_report(
-            tmp_path, catalogue, "small-tower", result, ClimbRecord.of(climber), 1.0
+            tmp_path, catalogue, "small-tower", result, ClimbRecord.of(climber), 1.0, route
         )
         html = page.read_text()
-        assert "4 of 4" in html
+        assert "4 of 4" in html  # every member the mission names was reached
         assert (tmp_path / "tower_path.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     finally:
         climber.close()
@@ -119,7 +125,9 @@ def test_the_same_seed_climbs_the_same_way(
     ("faults", "reason"),
     [
         (ClimberFaults(dead_fsr=3, after_grasps=4), "sensor fault"),
-        (ClimberFaults(slip=True, after_grasps=4), "not secure: no stall"),
+        # A slip while the member is still being recognised spends the grasp budget; one
+        # after it is caught by the secure-grasp test.
+        (ClimberFaults(slip=True, after_grasps=4), r"not secure: no stall|grasp budget spent"),
         (ClimberFaults(silent=True, after_grasps=4), "driver timeout"),
     ],
     ids=["dead-fsr", "slipping-grasp", "driver-timeout"],
@@ -134,14 +142,15 @@ def test_faults_end_in_a_safe_state_with_a_reason(
     result, climber, _ = _run(world, catalogue, small_model, faults)
     try:
         assert result.status == "FAILURE"
-        assert reason in result.reason
+        assert re.search(reason, result.reason), result.reason
         state = climber.state
         root = climber.root
         # Still hanging on a gripper that holds securely, on a member already recognised.
         assert state.holding[root]
         assert state.secure[root]
-        assert climber.holds[-1].member in ["leg0", *ROUTE]
-        assert len(climber.holds) < len(ROUTE) + 1
+        steps = result.results.get("/climb/steps", [])
+        assert [h.member for h in climber.holds] == ["leg0", *(s["member"] for s in steps)]
+        assert ROUTE[-1] not in [h.member for h in climber.holds]
         assert climber.denied == 0
     finally:
         climber.close()
