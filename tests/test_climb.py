@@ -12,6 +12,7 @@ import numpy as np
 import py_trees
 import pytest
 from py_trees.common import Status
+from route_order import climbs_in_order
 
 from trusstouch.bt.climb import TransferLoad
 from trusstouch.bt.missions import load_mission
@@ -83,9 +84,7 @@ def test_the_mission_climbs_and_recognises_every_member(
         assert result.status == "SUCCESS", result.reason
         steps = result.results["/climb/steps"]
         climbed = [s["member"] for s in steps]
-        # The route's members in order; a detour may climb others between them.
-        remaining = iter(climbed)
-        assert all(member in remaining for member in ROUTE), climbed
+        assert climbs_in_order(climbed, ROUTE), climbed  # a detour may climb others between
         for step, hold in zip(steps, climber.holds[1:], strict=True):
             assert step["member"] == hold.member
             assert step["recognised"] == hold.profile

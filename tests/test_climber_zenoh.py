@@ -10,6 +10,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from route_order import climbs_in_order
 from test_zenoh_drivers import Node, _free_port, _wait
 
 from trusstouch.bt.missions import load_mission
@@ -56,7 +57,7 @@ def test_the_tower_mission_runs_against_the_climber_node(
     )
     assert result.status == "SUCCESS", result.reason
     steps = result.results["/climb/steps"]
-    assert [s["member"] for s in steps] == ["h1.0", "d0.0a", "d1.0b", "h2.0"]
+    assert climbs_in_order([s["member"] for s in steps], ["h1.0", "d0.0a", "d1.0b", "h2.0"])
     assert [s["recognised"] for s in steps] == [
         "T50x50x6",
         "L50x50x5",
