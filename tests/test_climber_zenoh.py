@@ -18,10 +18,13 @@ from trusstouch.bt.runner import run_mission_over_zenoh
 from trusstouch.drivers import keys
 from trusstouch.drivers.climber_client import ZenohClimber
 from trusstouch.drivers.session import open_session
+from trusstouch.sim.truss import load_tower
+from trusstouch.skills.catalogue import load_catalogue
 from trusstouch.skills.gripper_interface import RequestState
 from trusstouch.skills.model import TactileModel
 
 MISSION = Path(__file__).parent / "data" / "small_tower_mission.yaml"
+TOWER = MISSION.parent / "small_tower.yaml"
 
 
 class ClimberProcess(Node):
@@ -58,12 +61,8 @@ def test_the_tower_mission_runs_against_the_climber_node(
     assert result.status == "SUCCESS", result.reason
     steps = result.results["/climb/steps"]
     assert climbs_in_order([s["member"] for s in steps], ["h1.0", "d0.0a", "d1.0b", "h2.0"])
-    assert [s["recognised"] for s in steps] == [
-        "T50x50x6",
-        "L50x50x5",
-        "T50x50x6",
-        "L50x50x5",
-    ]
+    profiles = {m.name: m.member.id for m in load_tower(load_catalogue(), TOWER).members}
+    assert [s["recognised"] for s in steps] == [profiles[s["member"]] for s in steps]
 
 
 def test_the_climber_node_refuses_what_it_must(node: ClimberProcess) -> None:
