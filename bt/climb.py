@@ -337,6 +337,19 @@ def _move_or_shift(
     return py_trees.composites.Selector("Move, shift or detour", memory=True, children=ways)
 
 
+def recognition_params(
+    policy: str, confidence: float, budget: int, timeout_s: float, seed: int
+) -> dict[str, Any]:
+    """The recognition's parameters, as the steps a route or a detour builds take them."""
+    return {
+        "policy": policy,
+        "confidence": confidence,
+        "budget": budget,
+        "timeout_s": timeout_s,
+        "seed": seed,
+    }
+
+
 def create_climb_to_member(
     name: str = "Climb to member",
     member: str = "",
@@ -363,13 +376,7 @@ def create_climb_to_member(
     each recognised and checked like this one, to where there is a way."""
     if not member:
         raise ValueError("climb_to_member needs a member to climb to")
-    recognition = {
-        "policy": policy,
-        "confidence": confidence,
-        "budget": budget,
-        "timeout_s": timeout_s,
-        "seed": seed,
-    }
+    recognition = recognition_params(policy, confidence, budget, timeout_s, seed)
     if not 0.0 <= at <= 1.0 or not 0.0 < tolerance <= 0.5:
         raise ValueError(f"climb_to_member: at {at} must be in [0, 1], tolerance in (0, 0.5]")
     looks = [

@@ -24,7 +24,7 @@ import py_trees
 from py_trees.common import Access, Status
 
 from trusstouch.bt.behaviours import NAMESPACE, Release
-from trusstouch.bt.climb import CLIMB, climber_of, create_climb_to_member
+from trusstouch.bt.climb import CLIMB, climber_of, create_climb_to_member, recognition_params
 from trusstouch.skills.climber_interface import Climber
 
 log = logging.getLogger(__name__)
@@ -209,11 +209,5 @@ def create_climb_route(
         raise ValueError(f"climb_route: at {at} must be in [0, 1]")
     if not 0.0 < tolerance <= 0.5 or replans < 0:
         raise ValueError("climb_route: tolerance must be in (0, 0.5] and replans >= 0")
-    step = {
-        "policy": policy,
-        "confidence": confidence,
-        "budget": budget,
-        "timeout_s": timeout_s,
-        "seed": seed,
-    }
+    step = recognition_params(policy, confidence, budget, timeout_s, seed)
     return ClimbRoute(name, goal, at, tolerance, replans, step)
