@@ -8,7 +8,8 @@ import json
 import subprocess
 import sys
 import threading
-from collections.abc import Iterator
+import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -60,6 +61,13 @@ def _ask(s: zenoh.Session, op: str, body: Any, timeout: float = 120) -> tuple[bo
     raise AssertionError(f"no reply to {op}")
 
 
+def _await(condition: Callable[[], bool], timeout: float = 10) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, "timed out waiting for a progress sample"
+        time.sleep(0.02)
+
+
 def _inverter(job: str, **options: Any) -> dict[str, Any]:
     return {"id": job, "case": "inverter", "case_options": {"nelx": 24, "nely": 12, **options}}
 
@@ -77,6 +85,8 @@ def test_a_design_is_answered_with_its_record(
     assert record["performance"]["geometric_advantage"] > 0
     for name in record["files"].values():
         assert (out_dir / "inv-a" / name).stat().st_size > 0
+    # The last progress sample is published before the reply but travels apart from it.
+    _await(lambda: any(p["job"] == "inv-a" and p["state"] == "done" for p in progress))
     mine = [p for p in progress if p["job"] == "inv-a"]
     assert mine[0]["state"] == "queued"
     assert [p["iteration"] for p in mine if p["state"] == "running"] == list(range(1, 31))
