@@ -7,9 +7,11 @@ The route is planned on the climber's map of the tower (the quickest chain of me
 reachable from the last). Every member on it is climbed with the Climb-to-member subtree,
 so every intermediate member is recognised, held securely and checked against the map
 before the load moves onto it; the safety rule is the same. When a step fails, the robot
-still hangs where it was: the free gripper is opened, the same member is tried once more
-at another hold (a wider tolerance), and then the step is avoided and the route planned
-again from where the robot is, up to ``replans`` times before the skill fails.
+still hangs where it was and the free gripper is opened. A step that failed in the
+climbing (no motion to the member even after the step's own wider look and shift of the
+hold, or no secure hold on it) is avoided at once; one that failed in the recognition is
+tried once more at another hold (a wider tolerance) before it is avoided. The route is then
+planned again from where the robot is, up to ``replans`` times before the skill fails.
 
 The route taken (each planned route, each failed step and why) is kept under
 ``/climb/route`` for the log and the report.
@@ -170,8 +172,8 @@ class ClimbRoute(py_trees.decorators.Decorator):
                 return Status.SUCCESS
             return self._next()
         storage = py_trees.blackboard.Blackboard.storage
-        why = storage.get(f"{CLIMB}/failure") or storage.get(f"{NAMESPACE}/failure")
-        reason = str(why or "failed")
+        climbing = storage.get(f"{CLIMB}/failure")
+        reason = str(climbing or storage.get(f"{NAMESPACE}/failure") or "failed")
         self.failed.append({"from": self.here or "", "member": member, "reason": reason})
         self.tries[member] = self.tries.get(member, 0) + 1
         if reason.startswith(SAFETY) or len(self.failed) > self.replans:
@@ -179,7 +181,9 @@ class ClimbRoute(py_trees.decorators.Decorator):
             self.feedback_message = self.bb.failure
             self._publish()
             return Status.FAILURE
-        if self.tries[member] >= 2 and self.here is not None:
+        # The step has tried other holds itself (the wider look, the shift, the hold
+        # attempts): a climbing failure is not tried again, a recognition failure once.
+        if (climbing is not None or self.tries[member] >= 2) and self.here is not None:
             self.avoid.append((self.here, member))
         log.info("%s: %s failed (%s); opening and replanning", self.name, member, reason)
         self.target = None
