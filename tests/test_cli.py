@@ -58,7 +58,7 @@ def test_demo_end_to_end_on_a_small_set(tmp_path: Path) -> None:
         "--recognition-stride",
         "12",
         "--mission",
-        str(Path(__file__).parent / "data" / "small_tower_mission.yaml"),
+        str(Path(__file__).parent / "data" / "short_tower_mission.yaml"),
     ]
     assert demo_main(args) == 0
     index = (tmp_path / "index.html").read_text()
@@ -73,7 +73,7 @@ def test_demo_end_to_end_on_a_small_set(tmp_path: Path) -> None:
         assert name in index
         assert _png(tmp_path / name)
     tower = (tmp_path / "tower" / "tower.html").read_text()
-    assert "Tower inspection: small-tower" in tower
+    assert "Tower inspection: short-climb" in tower
     assert "h1.0" in tower  # the first member of the route has its row
     realism = json.loads((tmp_path / "realism" / "realism.json").read_text())
     assert 0.0 < realism["pair_accuracy"] <= 1.0

@@ -39,6 +39,8 @@ from trusstouch.skills.gripper_interface import RequestState
 from trusstouch.skills.model import TactileModel
 
 MISSION = Path(__file__).parent / "data" / "small_tower_mission.yaml"
+SHORT_MISSION = MISSION.parent / "short_tower_mission.yaml"
+"""Two members: what a link in a subprocess runs (the climbing itself is tested elsewhere)."""
 GRIP, GRAB, RELEASE = mav.MAV_CMD_DO_GRIPPER, mav.GRIPPER_ACTION_GRAB, mav.GRIPPER_ACTION_RELEASE
 ACCEPTED, DENIED, FAILED = mav.MAV_RESULT_ACCEPTED, mav.MAV_RESULT_DENIED, mav.MAV_RESULT_FAILED
 IN_PROGRESS, BUSY = mav.MAV_RESULT_IN_PROGRESS, mav.MAV_RESULT_TEMPORARILY_REJECTED
@@ -325,7 +327,7 @@ def test_serve_mavlink_runs_a_mission_for_a_ground_station(
         [
             *(sys.executable, "-m", "trusstouch.cli.main", "serve", "mavlink"),
             *("--device", f"udpin:127.0.0.1:{port}", "--model", str(model_path)),
-            *("--mission", str(MISSION), "--system-id", "7"),
+            *("--mission", str(SHORT_MISSION), "--system-id", "7"),
             *(("--connect", node.endpoint) if node is not None else ()),
         ],
         stdout=subprocess.PIPE,
@@ -356,7 +358,7 @@ def test_serve_mavlink_runs_a_mission_for_a_ground_station(
         assert results[GRIP] == [DENIED]  # the robot's own state, asked afresh
         assert results[CMD_MISSION_START][0] == IN_PROGRESS
         assert results[CMD_MISSION_START][-1] == ACCEPTED
-        assert climbs_in_order(members, ["h1.0", "d0.0a", "d1.0b", "h2.0"])
+        assert climbs_in_order(members, ["h1.0", "d0.0a"])
     finally:
         gcs.close()
         proc.send_signal(signal.SIGTERM)

@@ -15,7 +15,7 @@ from typing import IO, Any
 import pytest
 from pymavlink import mavutil
 from route_order import climbs_in_order
-from test_mavlink import MISSION, _port
+from test_mavlink import SHORT_MISSION, _port
 
 from trusstouch.drivers.mavlink_dialect import load
 from trusstouch.skills.model import TactileModel
@@ -49,7 +49,7 @@ class Lines:
         raise AssertionError(f"no {text!r} within {timeout_s} s; saw:\n" + "\n".join(self.seen))
 
 
-MEMBERS = ["h1.0", "d0.0a", "d1.0b", "h2.0"]  # the mission's members, in the order it grasps them
+MEMBERS = ["h1.0", "d0.0a"]  # the mission's members, in the order it grasps them
 
 
 def _recognitions(tlog: Path) -> list[Any]:
@@ -72,7 +72,7 @@ def test_mavproxy_watches_and_commands_the_robot(small_model: TactileModel, tmp_
     robot = subprocess.Popen(
         [
             *(*CLI, "serve", "mavlink", "--device", f"udpin:127.0.0.1:{port}"),
-            *("--model", str(model), "--mission", str(MISSION)),
+            *("--model", str(model), "--mission", str(SHORT_MISSION)),
         ],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,

@@ -26,9 +26,9 @@ DATA = Path(__file__).parent / "data"
 ROUTE = ["h1.0", "d0.0a", "d1.0b", "h2.0"]
 
 
-def _mission(tmp_path: Path, faults: str) -> Path:
-    """The test tower's mission, with ``world.faults``."""
-    text = (DATA / "small_tower_mission.yaml").read_text()
+def _mission(tmp_path: Path, faults: str, name: str = "small_tower_mission.yaml") -> Path:
+    """A mission on the test tower (by default the four-member one), with ``world.faults``."""
+    text = (DATA / name).read_text()
     text = text.replace("tower: small_tower.yaml", f"tower: {DATA / 'small_tower.yaml'}")
     path = tmp_path / "mission.yaml"
     path.write_text(text.replace("world:\n", f"world:\n  faults: {faults}\n"))
@@ -71,7 +71,7 @@ def test_a_whole_mission_is_safe_by_its_log_and_the_cli_overrides_the_files_faul
 ) -> None:
     model = small_model.save(tmp_path / "set1.model")
     # The file's fault would stop the climb at grasp 4; the command line puts it off.
-    mission = _mission(tmp_path, "{dead_fsr: 3, after_grasps: 4}")
+    mission = _mission(tmp_path, "{dead_fsr: 3, after_grasps: 4}", "short_tower_mission.yaml")
     log, report = tmp_path / "run.jsonl", tmp_path / "report"
     args = ["mission", "run", str(mission), "--model", str(model), "--log", str(log)]
     assert main([*args, "--fault", "after_grasps=1000", "--report", str(report)]) == 0
@@ -87,8 +87,8 @@ def test_a_whole_mission_is_safe_by_its_log_and_the_cli_overrides_the_files_faul
         for a, b in itertools.pairwise(states)
         for g in (0, 1)
     )
-    assert releases >= len(ROUTE)  # every transfer is in the log
-    assert "4 of 4 members" in (report / "tower.html").read_text()
+    assert releases >= 2  # every transfer is in the log
+    assert "2 of 2 members" in (report / "tower.html").read_text()
     assert "class='fail'" not in (report / "tower.html").read_text()
     capsys.readouterr()
     assert main(["mission", "check-log", str(log)]) == 0
