@@ -34,6 +34,7 @@ demo: env
 lint: env
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(BIN)/lint-imports
 
 typecheck: env
 	$(BIN)/mypy $(addprefix -p trusstouch.,$(PACKAGES))

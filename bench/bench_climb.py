@@ -20,7 +20,7 @@ import pybullet as pb
 from bench_data import set3_dataset
 
 from trusstouch.bt.missions import load_mission
-from trusstouch.bt.runner import run_mission
+from trusstouch.cli.compose import run_mission
 from trusstouch.sim.arm import CLEARANCE_M, Arm
 from trusstouch.sim.climber import SimClimber
 from trusstouch.sim.grasp import GraspWorld

@@ -27,7 +27,8 @@ import numpy as np
 from bench_data import set3_dataset
 
 from trusstouch.bt.missions import load_mission
-from trusstouch.bt.runner import check_climber_log, run_mission
+from trusstouch.bt.runner import check_climber_log
+from trusstouch.cli.compose import run_mission
 from trusstouch.sim.climber import SimClimber
 from trusstouch.sim.tower_gen import generate_route, generate_tower
 from trusstouch.sim.truss import load_tower

@@ -21,7 +21,7 @@ import numpy as np
 from bench_data import set3_dataset
 
 from trusstouch.bt.missions import load_mission
-from trusstouch.bt.runner import run_mission
+from trusstouch.cli.compose import run_mission
 from trusstouch.sim.climber import SimClimber
 from trusstouch.sim.motion import DEFAULT_PLANNER, PLANNERS, JointPlanner, Search
 from trusstouch.skills.model import train_model

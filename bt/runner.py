@@ -1,4 +1,6 @@
-"""Run a mission on the embedded simulator, in simulated time, with a JSONL run log.
+"""Tick a mission's tree against whichever drivers it is given, with a JSONL run log
+(which drivers, the embedded simulator's or zenoh clients, is chosen in
+``trusstouch.cli.compose``).
 
 Each log entry is a tick's snapshot: ``tick``, ``time_s``, the nodes whose status
 ``changed`` and the ``belief``; on a climbing robot also ``climber`` (``root``, and per
@@ -9,9 +11,7 @@ alone.
 
 from __future__ import annotations
 
-import contextlib
 import json
-import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,14 +23,7 @@ from py_trees.common import Status
 from trusstouch.bt.behaviours import NAMESPACE
 from trusstouch.bt.climb import CLIMB
 from trusstouch.bt.missions import Mission, build_tree
-from trusstouch.drivers.session import TlsFiles
-from trusstouch.sim.climber import ClimberFaults, SimClimber
-from trusstouch.sim.grasp import GraspWorld
-from trusstouch.sim.gripper_description import load_gripper
-from trusstouch.sim.sim_gripper import SimClock, SimGripper, SimMember
-from trusstouch.sim.truss import load_tower
-from trusstouch.skills.catalogue import load_catalogue
-from trusstouch.skills.climber_interface import Climber, FreeGripper
+from trusstouch.skills.climber_interface import Climber
 from trusstouch.skills.model import TactileModel
 
 TICK_S = 0.05
@@ -259,101 +252,3 @@ def tick_mission(
         if result is not None:
             return result
         wait()
-
-
-def run_mission(
-    mission: Mission,
-    model: TactileModel,
-    sinks: Sequence[Sink] = (),
-    seed: int = 0,
-    max_sim_s: float = 1800.0,
-    faults: ClimberFaults | None = None,
-    on_climber: Callable[[SimClimber], None] | None = None,
-) -> RunResult:
-    """Run the mission against the in-process simulator, in simulated time: a row of
-    members for the gripper, or a tower for the climbing robot (``on_climber`` sees the
-    robot before it closes, e.g. to draw its path). ``faults`` replace the mission's
-    ``world.faults``."""
-    if faults is None:
-        given: dict[str, Any] = dict(mission.faults)
-        faults = ClimberFaults(**given)
-    catalogue = load_catalogue()
-    clock = SimClock()
-
-    def advance() -> None:
-        clock.advance(TICK_S)
-
-    with GraspWorld(load_gripper()) as world:
-        if mission.start is not None:
-            tower = load_tower(catalogue, mission.tower_path())
-            s = mission.start
-            with SimClimber(
-                tower, world, clock, (s.member, s.at, s.angle_deg), seed, faults
-            ) as climber:
-                drivers = {"climber": climber, "gripper": FreeGripper(climber)}
-                result = tick_mission(mission, model, drivers, clock, advance, sinks, max_sim_s)
-                if on_climber is not None:
-                    on_climber(climber)
-                return result
-        if not mission.world:
-            raise ValueError(f"{mission.source}: the world needs members or a tower to run")
-        members = [SimMember(catalogue.member(m.member), m.aoa_deg) for m in mission.world]
-        gripper = SimGripper(world, members, clock, seed=seed)
-        return tick_mission(mission, model, {"gripper": gripper}, clock, advance, sinks, max_sim_s)
-
-
-def run_mission_over_zenoh(
-    mission: Mission,
-    model: TactileModel,
-    connect: Sequence[str],
-    robot: str = "sim-robot",
-    gripper_id: str = "g0",
-    sinks: Sequence[Sink] = (),
-    max_s: float = 600.0,
-    tls: TlsFiles | None = None,
-) -> RunResult:
-    """Run the mission in wall time against drivers reached over zenoh: a gripper driver,
-    or for a tower mission the climbing robot's node."""
-    from trusstouch.drivers.climber_client import ZenohClimber
-    from trusstouch.drivers.gripper_client import ZenohGripper
-
-    def wait() -> None:
-        time.sleep(TICK_S / 10)
-
-    if mission.faults:
-        raise ValueError(
-            f"{mission.source}: world.faults are injected by the embedded simulator, not over zenoh"
-        )
-    if mission.start is not None:
-        with ZenohClimber(robot, connect=connect, tls=tls) as climber:
-            drivers = {"climber": climber, "gripper": FreeGripper(climber)}
-            return tick_mission(mission, model, drivers, time.monotonic, wait, sinks, max_s)
-    with ZenohGripper(robot, gripper_id, connect=connect, tls=tls) as gripper:
-        return tick_mission(
-            mission, model, {"gripper": gripper}, time.monotonic, wait, sinks, max_s
-        )
-
-
-def run_mission_file(
-    mission: Mission,
-    model_path: Path,
-    log_path: Path | None,
-    seed: int = 0,
-    extra_sinks: Sequence[Sink] = (),
-    zenoh_connect: Sequence[str] = (),
-    robot: str = "sim-robot",
-    tls: TlsFiles | None = None,
-    on_climber: Callable[[SimClimber], None] | None = None,
-) -> RunResult:
-    """Run on the embedded simulator, or over zenoh when ``zenoh_connect`` is given."""
-    model = TactileModel.load(model_path)
-    with contextlib.ExitStack() as stack:
-        sinks = list(extra_sinks)
-        if log_path is not None:
-            log_path.parent.mkdir(parents=True, exist_ok=True)
-            sinks.append(jsonl_sink(stack.enter_context(open(log_path, "w"))))
-        if zenoh_connect:
-            return run_mission_over_zenoh(
-                mission, model, zenoh_connect, robot, sinks=sinks, tls=tls
-            )
-        return run_mission(mission, model, sinks, seed, on_climber=on_climber)

@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
-from trusstouch.sim.sim_gripper import SimRequest
+from trusstouch.skills.gripper_interface import TimedRequest
 from trusstouch.skills.tactile import Observation
 
 NEVER = float("inf")
@@ -45,13 +45,13 @@ class ScriptedGripper:
 
     def _request(
         self, op: str, delay: float, on_done: Callable[[], None], step: Step | None = None
-    ) -> SimRequest:
+    ) -> TimedRequest:
         def cancelled() -> None:
             self.cancelled.append(op)
             if op == "grasp":
                 self._holding = False
 
-        return SimRequest(
+        return TimedRequest(
             self.clock,
             self.clock() + delay,
             on_done=on_done,
@@ -60,7 +60,7 @@ class ScriptedGripper:
             error=step.error if step else None,
         )
 
-    def grasp(self) -> SimRequest:
+    def grasp(self) -> TimedRequest:
         step = self.script[min(self.grasps, len(self.script) - 1)]
         self.grasps += 1
 
@@ -69,13 +69,13 @@ class ScriptedGripper:
 
         return self._request("grasp", step.delay_s, closed, step)
 
-    def release(self) -> SimRequest:
+    def release(self) -> TimedRequest:
         def opened() -> None:
             self._holding = False
 
         return self._request("release", self.motion_s, opened)
 
-    def rotate(self, shift_deg: float) -> SimRequest:
+    def rotate(self, shift_deg: float) -> TimedRequest:
         def turned() -> None:
             self.rotations.append(shift_deg)
 

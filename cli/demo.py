@@ -19,7 +19,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from trusstouch.bt.missions import load_mission, route_targets
-from trusstouch.bt.runner import jsonl_sink, run_mission
+from trusstouch.bt.runner import jsonl_sink
+from trusstouch.cli.compose import run_mission
 from trusstouch.reports.aoa_convention import aoa_convention_figure
 from trusstouch.reports.dataset_plots import pattern_pair_figure, summed_fsr_figure
 from trusstouch.reports.grasp_figure import show_grasp

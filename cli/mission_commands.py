@@ -126,7 +126,7 @@ def render(args: argparse.Namespace) -> int:
 def run(args: argparse.Namespace) -> int:
     import time
 
-    from trusstouch.bt.runner import run_mission_file
+    from trusstouch.cli.compose import run_mission_file
     from trusstouch.reports.tower_report import ClimbRecord, write_tower_report
     from trusstouch.sim.climber import SimClimber
     from trusstouch.skills.catalogue import load_catalogue

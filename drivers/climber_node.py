@@ -24,9 +24,9 @@ from trusstouch.sim.climber import SimClimber
 from trusstouch.sim.grasp import GraspWorld
 from trusstouch.sim.gripper_description import load_gripper
 from trusstouch.sim.hold_planner import DEFAULT_TOLERANCE
-from trusstouch.sim.sim_gripper import SimClock, SimRequest
+from trusstouch.sim.sim_gripper import SimClock
 from trusstouch.sim.truss import Tower
-from trusstouch.skills.gripper_interface import RequestState
+from trusstouch.skills.gripper_interface import RequestState, TimedRequest
 
 
 class ClimberNode(Closeable):
@@ -67,7 +67,7 @@ class ClimberNode(Closeable):
         s = self.climber.state
         return {"root": self.climber.root, "holding": list(s.holding), "secure": list(s.secure)}
 
-    def finish(self, req: SimRequest) -> SimRequest:
+    def finish(self, req: TimedRequest) -> TimedRequest:
         """Carry a request out: its simulated time passes (and real time, if asked)."""
         if req.poll() is RequestState.PENDING:
             wait = max(0.0, req.done_at - self.clock.now)

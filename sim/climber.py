@@ -31,11 +31,12 @@ from trusstouch.sim.hold_planner import (
     Ring,
 )
 from trusstouch.sim.secure_rates import SecureRates
-from trusstouch.sim.sim_gripper import RELEASE_S, SimRequest
+from trusstouch.sim.sim_gripper import RELEASE_S
 from trusstouch.sim.tower_graph import hold_route
 from trusstouch.sim.truss import Tower, TrussMember, TrussWorld
 from trusstouch.skills.catalogue import wrap_aoa
 from trusstouch.skills.climbing_safety import ClimbState, secure_grasp
+from trusstouch.skills.gripper_interface import TimedRequest
 from trusstouch.skills.tactile import Observation
 
 
@@ -151,26 +152,26 @@ class SimClimber:
         t: float,
         tolerance: float = DEFAULT_TOLERANCE,
         then: tuple[str, float] | None = None,
-    ) -> SimRequest:
+    ) -> TimedRequest:
         free = 1 - self._root
         now = self.clock()
         if self._holding[free]:
-            return SimRequest(self.clock, now, error="the free gripper still holds: release it")
+            return TimedRequest(self.clock, now, error="the free gripper still holds: release it")
         try:
             index = self._index(member)
             ahead = None if then is None else (self._index(then[0]), float(then[1]))
         except KeyError as e:
-            return SimRequest(self.clock, now, error=str(e.args[0]))
+            return TimedRequest(self.clock, now, error=str(e.args[0]))
         if not 0.0 <= t <= 1.0:
-            return SimRequest(self.clock, now, error=f"t = {t} is not along the member (0..1)")
+            return TimedRequest(self.clock, now, error=f"t = {t} is not along the member (0..1)")
         if not 0.0 <= tolerance <= 0.5:
-            return SimRequest(self.clock, now, error=f"tolerance {tolerance} is not in 0..0.5")
+            return TimedRequest(self.clock, now, error=f"tolerance {tolerance} is not in 0..0.5")
         plan = self.plan_move(index, t, tolerance, ahead)
         if isinstance(plan, PlanFailure):
-            return SimRequest(self.clock, now, error=str(plan))
+            return TimedRequest(self.clock, now, error=str(plan))
         return self._moving(free, plan)
 
-    def _moving(self, free: int, plan: MovePlan) -> SimRequest:
+    def _moving(self, free: int, plan: MovePlan) -> TimedRequest:
         """The free gripper's move along ``plan``, in simulated time."""
         path = plan.path
 
@@ -180,21 +181,21 @@ class SimClimber:
             self._ring = None
 
         now = self.clock()
-        return SimRequest(self.clock, now + self.arm.motion_s(self.arm.q, *path), on_done=arrived)
+        return TimedRequest(self.clock, now + self.arm.motion_s(self.arm.q, *path), on_done=arrived)
 
-    def shift_hold(self, toward: str, t: float) -> SimRequest:
+    def shift_hold(self, toward: str, t: float) -> TimedRequest:
         now = self.clock()
         free = 1 - self._root
         if self._holding[free]:
-            return SimRequest(self.clock, now, error="the free gripper still holds: release it")
+            return TimedRequest(self.clock, now, error="the free gripper still holds: release it")
         try:
             ahead = (self._index(toward), float(t))
         except KeyError as e:
-            return SimRequest(self.clock, now, error=str(e.args[0]))
+            return TimedRequest(self.clock, now, error=str(e.args[0]))
         held = self._at(self._root)
         plan = self.plan_move(held.member, held.t, WIDE_TOLERANCE, ahead, kind="shift")
         if isinstance(plan, PlanFailure):
-            return SimRequest(self.clock, now, error=f"shifting the hold: {plan}")
+            return TimedRequest(self.clock, now, error=f"shifting the hold: {plan}")
         return self._moving(free, plan)
 
     def reachable_shifts(self) -> list[float]:
@@ -289,13 +290,13 @@ class SimClimber:
             )
         )
 
-    def sim_grasp(self, end: int) -> SimRequest:
+    def sim_grasp(self, end: int) -> TimedRequest:
         now = self.clock()
         here = self.at[end]
         if self._holding[end]:
-            return SimRequest(self.clock, now, error="already holding: release first")
+            return TimedRequest(self.clock, now, error="already holding: release first")
         if here is None:
-            return SimRequest(self.clock, now, error="the gripper is not at a member")
+            return TimedRequest(self.clock, now, error="the gripper is not at a member")
         tm: TrussMember = self.tower.members[here.member]
         seed = np.random.SeedSequence([self.seed, here.member, self.grasps])
         obs = self._inject(self.world.grasp(tm.member, tm.section_aoa(here.angle_deg), seed))
@@ -310,7 +311,7 @@ class SimClimber:
             self._holding[end] = self._secure[end] = False
 
         done_at = float("inf") if silent else now + (obs.sim_time_s or 0.0)
-        return SimRequest(self.clock, done_at, closed, opened, observation=obs)
+        return TimedRequest(self.clock, done_at, closed, opened, observation=obs)
 
     def _inject(self, obs: Observation) -> Observation:
         f = self.faults
@@ -326,12 +327,12 @@ class SimClimber:
             fsr[f.dead_fsr] = -1
         return dataclasses.replace(obs, fsr=fsr, encoder_mm=enc)
 
-    def sim_release(self, end: int) -> SimRequest:
+    def sim_release(self, end: int) -> TimedRequest:
         now = self.clock()
         ok, why = self.state.may_open(end)
         if not ok:
             self.denied += 1
-            return SimRequest(self.clock, now, error=why)
+            return TimedRequest(self.clock, now, error=why)
         was_root = end == self._root and self._holding[end]
 
         def opened() -> None:
@@ -339,18 +340,18 @@ class SimClimber:
             if was_root:
                 self.reroot()
 
-        return SimRequest(self.clock, now + RELEASE_S, on_done=opened)
+        return TimedRequest(self.clock, now + RELEASE_S, on_done=opened)
 
-    def sim_rotate(self, end: int, shift_deg: float) -> SimRequest:
+    def sim_rotate(self, end: int, shift_deg: float) -> TimedRequest:
         now = self.clock()
         if end == self._root or self._holding[end]:
-            return SimRequest(self.clock, now, error="cannot rotate a gripper that holds")
+            return TimedRequest(self.clock, now, error="cannot rotate a gripper that holds")
         if shift_deg == 0.0:
-            return SimRequest(self.clock, now)  # grasp again where it is
+            return TimedRequest(self.clock, now)  # grasp again where it is
         here = self._at(end)
         plan = self.planner.turn(self._reachable_ring(), here, shift_deg)
         if isinstance(plan, PlanFailure):
-            return SimRequest(self.clock, now, error=str(plan))
+            return TimedRequest(self.clock, now, error=str(plan))
         path = plan.path
 
         def turned() -> None:
@@ -359,7 +360,7 @@ class SimClimber:
             self._ring = None
 
         # A cancelled rotation is taken as not made: the arm returns to its start pose.
-        return SimRequest(self.clock, now + self.arm.motion_s(self.arm.q, *path), on_done=turned)
+        return TimedRequest(self.clock, now + self.arm.motion_s(self.arm.q, *path), on_done=turned)
 
 
 class ClimberEnd:
@@ -372,11 +373,11 @@ class ClimberEnd:
     def holding(self) -> bool:
         return self.climber.state.holding[self.end]
 
-    def grasp(self) -> SimRequest:
+    def grasp(self) -> TimedRequest:
         return self.climber.sim_grasp(self.end)
 
-    def release(self) -> SimRequest:
+    def release(self) -> TimedRequest:
         return self.climber.sim_release(self.end)
 
-    def rotate(self, shift_deg: float) -> SimRequest:
+    def rotate(self, shift_deg: float) -> TimedRequest:
         return self.climber.sim_rotate(self.end, shift_deg)

@@ -8,14 +8,13 @@ timeouts and durations are in simulated time and a run is reproducible.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from trusstouch.sim.grasp import GraspWorld
 from trusstouch.skills.catalogue import Member, wrap_aoa
-from trusstouch.skills.gripper_interface import RequestState
-from trusstouch.skills.tactile import Observation
+from trusstouch.skills.gripper_interface import TimedRequest
 
 RELEASE_S = 0.3
 ROTATE_DEG_PER_S = 90.0
@@ -32,31 +31,6 @@ class SimClock:
 
     def advance(self, dt: float) -> None:
         self.now += dt
-
-
-@dataclass
-class SimRequest:
-    """A request that completes at ``done_at`` on the clock, then applies ``on_done``."""
-
-    clock: Callable[[], float]
-    done_at: float
-    on_done: Callable[[], None] = field(default=lambda: None)
-    on_cancel: Callable[[], None] = field(default=lambda: None)
-    observation: Observation | None = None
-    error: str | None = None
-    state: RequestState = RequestState.PENDING
-
-    def poll(self) -> RequestState:
-        if self.state is RequestState.PENDING and self.clock() >= self.done_at:
-            self.state = RequestState.FAILED if self.error else RequestState.DONE
-            if self.state is RequestState.DONE:
-                self.on_done()
-        return self.state
-
-    def cancel(self) -> None:
-        if self.state is RequestState.PENDING:
-            self.state = RequestState.CANCELLED
-            self.on_cancel()
 
 
 @dataclass
@@ -116,10 +90,10 @@ class SimGripper:
         self.index = index
         self.aoa_deg = float(wrap_aoa(self.members[index].aoa_deg))
 
-    def grasp(self) -> SimRequest:
+    def grasp(self) -> TimedRequest:
         now = self.clock()
         if self._holding:
-            return SimRequest(self.clock, now, error="already holding: release first")
+            return TimedRequest(self.clock, now, error="already holding: release first")
         seed = np.random.SeedSequence([self.seed, self.index, self._grasps])
         self._grasps += 1
         obs = self.world.grasp(self.member, self.aoa_deg, seed)
@@ -130,7 +104,7 @@ class SimGripper:
         def opened() -> None:
             self._holding = False  # a cancelled grasp backs off open: a known state
 
-        return SimRequest(
+        return TimedRequest(
             self.clock,
             now + (obs.sim_time_s or 0.0),
             on_done=closed,
@@ -138,20 +112,20 @@ class SimGripper:
             observation=obs,
         )
 
-    def release(self) -> SimRequest:
+    def release(self) -> TimedRequest:
         def opened() -> None:
             self._holding = False
 
-        return SimRequest(self.clock, self.clock() + RELEASE_S, on_done=opened)
+        return TimedRequest(self.clock, self.clock() + RELEASE_S, on_done=opened)
 
-    def rotate(self, shift_deg: float) -> SimRequest:
+    def rotate(self, shift_deg: float) -> TimedRequest:
         if self._holding:
-            return SimRequest(self.clock, self.clock(), error="cannot rotate while holding")
+            return TimedRequest(self.clock, self.clock(), error="cannot rotate while holding")
 
         def turned() -> None:
             self.aoa_deg = float(wrap_aoa(self.aoa_deg + shift_deg))
 
         # A cancelled rotation is taken as not made: the arm returns to its start pose.
-        return SimRequest(
+        return TimedRequest(
             self.clock, self.clock() + abs(shift_deg) / ROTATE_DEG_PER_S, on_done=turned
         )

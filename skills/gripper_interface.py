@@ -7,6 +7,8 @@ cancelled when its behaviour is preempted; a cancelled grasp leaves the gripper 
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from enum import Enum
 from typing import Protocol
 
@@ -65,3 +67,29 @@ class ReachAware(Protocol):
     def reachable_shifts(self) -> list[float]:
         """The rotations (degrees) the gripper can make from where it is."""
         ...
+
+
+@dataclass
+class TimedRequest:
+    """A request that completes at ``done_at`` on ``clock``, then applies ``on_done``: the
+    simulators' requests and the test doubles', in simulated time."""
+
+    clock: Callable[[], float]
+    done_at: float
+    on_done: Callable[[], None] = field(default=lambda: None)
+    on_cancel: Callable[[], None] = field(default=lambda: None)
+    observation: Observation | None = None
+    error: str | None = None
+    state: RequestState = RequestState.PENDING
+
+    def poll(self) -> RequestState:
+        if self.state is RequestState.PENDING and self.clock() >= self.done_at:
+            self.state = RequestState.FAILED if self.error else RequestState.DONE
+            if self.state is RequestState.DONE:
+                self.on_done()
+        return self.state
+
+    def cancel(self) -> None:
+        if self.state is RequestState.PENDING:
+            self.state = RequestState.CANCELLED
+            self.on_cancel()

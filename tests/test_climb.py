@@ -16,7 +16,8 @@ from route_order import climbs_in_order
 
 from trusstouch.bt.climb import TransferLoad
 from trusstouch.bt.missions import load_mission
-from trusstouch.bt.runner import RunResult, run_mission, tick_mission
+from trusstouch.bt.runner import RunResult, tick_mission
+from trusstouch.cli.compose import run_mission
 from trusstouch.reports.tower_report import ClimbRecord, write_tower_report
 from trusstouch.sim.climber import ClimberFaults, SimClimber
 from trusstouch.sim.grasp import GraspWorld
@@ -171,12 +172,18 @@ def test_the_robot_is_never_let_go_over_randomised_runs(
         r, climber, watch = _run(world, catalogue, small_model, faults, int(rng.integers(99)), stop)
         try:
             assert watch.ticks > 0
-            assert r.status in ("SUCCESS", "FAILURE", "ABORTED")
-            if stop is not None and r.status == "ABORTED":
+            if stop is None:
+                assert r.status != "ABORTED", r.reason  # nothing stops it but its own end
+            if faults == ClimberFaults() and stop is None:
+                assert r.status == "SUCCESS", r.reason
+            if r.status != "SUCCESS":
+                assert r.reason
+            if r.status == "ABORTED":
+                assert "operator" in r.reason
                 free = 1 - climber.root
-                # Preempted mid-request: the free gripper either holds or is open, never
-                # half-way; a pending grasp was cancelled open.
-                assert isinstance(climber.state.holding[free], bool)
+                # Preempted mid-request: a pending grasp was cancelled open, so the free
+                # gripper is secure only if it holds.
+                assert climber.state.holding[free] or not climber.state.secure[free]
             assert climber.state.invariant()
             assert climber.state.holding[climber.root]
             assert climber.denied == 0

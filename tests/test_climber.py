@@ -13,11 +13,11 @@ from trusstouch.sim.arm import Arm, Pose
 from trusstouch.sim.climber import ClimberFaults, SimClimber
 from trusstouch.sim.grasp import GraspWorld
 from trusstouch.sim.hold_planner import REVERSED_SIGNS, FailureKind, MovePlan, PlanFailure
-from trusstouch.sim.sim_gripper import SimClock, SimRequest
+from trusstouch.sim.sim_gripper import SimClock
 from trusstouch.sim.truss import Tower, TrussWorld, load_tower
 from trusstouch.skills.catalogue import Catalogue
 from trusstouch.skills.climbing_safety import secure_grasp
-from trusstouch.skills.gripper_interface import RequestState
+from trusstouch.skills.gripper_interface import RequestState, TimedRequest
 
 TOWER = Path(__file__).parent / "data" / "small_tower.yaml"
 START = ("leg0", 0.15, 180.0)
@@ -42,7 +42,7 @@ def climber(tower: Tower, world: GraspWorld) -> Iterator[tuple[SimClimber, SimCl
     c.close()
 
 
-def _finish(req: SimRequest, clock: SimClock, limit_s: float = 60.0) -> SimRequest:
+def _finish(req: TimedRequest, clock: SimClock, limit_s: float = 60.0) -> TimedRequest:
     end = clock.now + limit_s
     while req.poll() is RequestState.PENDING and clock.now < end:
         clock.advance(0.05)

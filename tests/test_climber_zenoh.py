@@ -14,7 +14,7 @@ from route_order import climbs_in_order
 from test_zenoh_drivers import Node, _free_port, _wait
 
 from trusstouch.bt.missions import load_mission
-from trusstouch.bt.runner import run_mission_over_zenoh
+from trusstouch.cli.compose import run_mission_over_zenoh
 from trusstouch.drivers import keys
 from trusstouch.drivers.climber_client import ZenohClimber
 from trusstouch.drivers.session import open_session

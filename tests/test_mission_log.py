@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from trusstouch.bt.missions import route_targets
-from trusstouch.bt.runner import check_climber_log, jsonl_sink, read_log, run_mission
+from trusstouch.bt.runner import check_climber_log, jsonl_sink, read_log
+from trusstouch.cli.compose import run_mission
 from trusstouch.cli.main import main
 from trusstouch.cli.mission_commands import load_checked_mission
 from trusstouch.reports.tower_report import ClimbRecord, unclimbed_route, write_tower_report

@@ -13,7 +13,8 @@ import pytest
 
 from trusstouch.bt.climb import MoveFreeGripper
 from trusstouch.bt.missions import build_tree, load_mission
-from trusstouch.bt.runner import check_climber_log, run_mission
+from trusstouch.bt.runner import check_climber_log
+from trusstouch.cli.compose import run_mission
 from trusstouch.drivers.protocol import ProtocolError, parse_climber_request
 from trusstouch.sim.climber import SimClimber
 from trusstouch.sim.grasp import GraspWorld

@@ -135,7 +135,13 @@ def test_requests_are_validated_and_state_is_published(node: Node) -> None:
             keys.gripper_state("sim-robot", "g0"),
             lambda s: states.append(json.loads(s.payload.to_string())),
         )
-        time.sleep(0.3)
+        deadline = time.monotonic() + 5
+        while not states:  # until the subscription reaches the node: an open gripper's
+            # release is answered, and every answered request publishes the state
+            assert time.monotonic() < deadline, "no state published"
+            assert _wait(gripper.release()) is RequestState.DONE
+            time.sleep(0.02)
+        opened = len(states)
         bad = gripper.rotate(1e9)
         assert _wait(bad) is RequestState.FAILED
         assert bad.error is not None
@@ -148,11 +154,12 @@ def test_requests_are_validated_and_state_is_published(node: Node) -> None:
         assert "already holding" in twice.error
         assert _wait(gripper.release()) is RequestState.DONE
         deadline = time.monotonic() + 3
-        while len(states) < 2 and time.monotonic() < deadline:
+        while not states[opened:] or states[-1]["holding"] and time.monotonic() < deadline:
             time.sleep(0.02)
         sub.undeclare()
-    assert states[0]["holding"] is True  # after the grasp
-    assert states[-1]["holding"] is False  # after the release
+    after = [s["holding"] for s in states[opened:]]
+    assert True in after  # after the grasp
+    assert after[-1] is False  # after the release, the last
 
 
 @settings(
