@@ -8,7 +8,7 @@ PACKAGES := cli skills sim designer bt drivers reports jobs studies
 SOURCES := $(wildcard $(addsuffix /*.py,$(PACKAGES)))
 DEMO_DIR ?= demo-output
 
-.PHONY: env demo test lint typecheck bench clean
+.PHONY: env demo test test-fast lint typecheck bench clean
 
 env: $(LINK_STAMP)
 
@@ -41,6 +41,10 @@ typecheck: env
 
 test: lint typecheck
 	$(BIN)/python -m pytest
+
+# Everything but the end-to-end tests marked slow (whole missions, subprocess nodes, MAVProxy).
+test-fast: lint typecheck
+	$(BIN)/python -m pytest -m "not slow"
 
 bench: env
 	$(BIN)/python bench/bench_sim.py

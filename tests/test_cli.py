@@ -45,6 +45,7 @@ def test_bad_inputs_give_one_clear_line(tmp_path: Path, capsys: pytest.CaptureFi
     assert "unknown target set '9'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_demo_end_to_end_on_a_small_set(tmp_path: Path) -> None:
     args = [
         "--out-dir",

@@ -77,6 +77,7 @@ def _run(
     return result, climber, watch
 
 
+@pytest.mark.slow
 def test_the_mission_climbs_and_recognises_every_member(
     world: GraspWorld, catalogue: Catalogue, small_model: TactileModel, tmp_path: Path
 ) -> None:
@@ -156,6 +157,7 @@ def test_faults_end_in_a_safe_state_with_a_reason(
         climber.close()
 
 
+@pytest.mark.slow
 def test_the_robot_is_never_let_go_over_randomised_runs(
     world: GraspWorld, catalogue: Catalogue, small_model: TactileModel
 ) -> None:

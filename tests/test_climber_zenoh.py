@@ -52,6 +52,7 @@ def node() -> Iterator[ClimberProcess]:
     assert "requests served" in n.stop()
 
 
+@pytest.mark.slow
 def test_the_tower_mission_runs_against_the_climber_node(
     node: ClimberProcess, small_model: TactileModel
 ) -> None:

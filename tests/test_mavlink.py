@@ -314,6 +314,7 @@ def test_signing_rejects_and_counts_unsigned_and_wrongly_signed(
         robot.climber.close()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("robot", ["simulated", "zenoh"])
 def test_serve_mavlink_runs_a_mission_for_a_ground_station(
     small_model: TactileModel, tmp_path: Path, robot: str

@@ -65,6 +65,7 @@ def _recognitions(tlog: Path) -> list[Any]:
     return found
 
 
+@pytest.mark.slow
 def test_mavproxy_watches_and_commands_the_robot(small_model: TactileModel, tmp_path: Path) -> None:
     tlog = tmp_path / "mav.tlog"
     model = small_model.save(tmp_path / "small.model")
