@@ -19,7 +19,7 @@ from sklearn.preprocessing import StandardScaler
 
 from trusstouch.reports.figures import new_figure, save_figure
 from trusstouch.reports.html import Section, write_report
-from trusstouch.skills.catalogue import Catalogue
+from trusstouch.skills.catalogue import Catalogue, aoa_difference
 from trusstouch.skills.dataset import LABEL_SEPARATOR, Dataset
 from trusstouch.skills.files import write_text_atomic
 
@@ -67,11 +67,14 @@ def realism_report(
     family = {m.id: m.family.name for m in catalogue.members.values()}
     same_family = np.array([family[a] == family[b] for a, b in zip(true_m, pred_m, strict=True)])
     right_member_wrong_aoa = wrong & ~member_wrong
-    canon_pred = np.array(
-        [catalogue.member(m).canonical_aoa(a) for m, a in zip(pred_m, pred_a, strict=True)]
+    same_pose = np.array(
+        [
+            catalogue.member(m).same_pose(a, t)
+            for m, a, t in zip(true_m, pred_a, ds.aoa_deg, strict=True)
+        ]
     )
-    symmetric = right_member_wrong_aoa & np.isclose(canon_pred, ds.canonical_aoa_deg)
-    d_aoa = np.abs((pred_a - ds.aoa_deg + 180.0) % 360.0 - 180.0)
+    symmetric = right_member_wrong_aoa & same_pose
+    d_aoa = np.abs(aoa_difference(pred_a, ds.aoa_deg))
     near = right_member_wrong_aoa & (d_aoa <= 20.0)
     n_err = int(wrong.sum())
 

@@ -61,6 +61,12 @@ def wrap_aoa(aoa_deg: float | np.ndarray) -> Any:
     return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
 
 
+def aoa_difference(a_deg: float | np.ndarray, b_deg: float | np.ndarray) -> Any:
+    """The signed turn from ``b_deg`` to ``a_deg``, in [-180, 180) degrees."""
+    d = (np.asarray(a_deg, dtype=np.float64) - b_deg + 180.0) % 360.0 - 180.0
+    return float(d) if np.ndim(d) == 0 else d
+
+
 def aoa_grid(step_deg: float) -> np.ndarray:
     """The AoA grid in (-180, 180]: e.g. -170, -160, ..., 180 for 10 degrees."""
     n = round(360.0 / step_deg)
@@ -110,6 +116,12 @@ class Member:
             period = 360.0 / n
             out = wrap_aoa(np.round(a % period, 9) % period)
         return float(out) if np.ndim(out) == 0 else np.asarray(out)
+
+    def same_pose(self, aoa_a_deg: float | np.ndarray, aoa_b_deg: float | np.ndarray) -> Any:
+        """Whether two AoAs give the member the same contact geometry (equal up to its
+        symmetry): the one place that decides it."""
+        same = np.isclose(self.canonical_aoa(aoa_a_deg), self.canonical_aoa(aoa_b_deg))
+        return bool(same) if np.ndim(same) == 0 else same
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from trusstouch.skills.belief import Belief
+from trusstouch.skills.catalogue import aoa_difference
 from trusstouch.skills.sensor_model import SensorModel
 
 DIVERGENCES = ("symmetric_kl", "bhattacharyya", "fisher")
@@ -253,7 +254,7 @@ class FixedPolicy(_Stateless):
         shifts: Sequence[float],
         rng: np.random.Generator,
     ) -> Decision:
-        d = [abs((s - self.step_deg + 180.0) % 360.0 - 180.0) for s in shifts]
+        d = [abs(aoa_difference(s, self.step_deg)) for s in shifts]
         return Decision(float(shifts[int(np.argmin(d))]))
 
 

@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from trusstouch.skills.belief import DEFAULT_ROTATION_KERNEL, Belief
-from trusstouch.skills.catalogue import aoa_grid
+from trusstouch.skills.catalogue import aoa_difference, aoa_grid
 from trusstouch.skills.model import TactileModel
 
 LIKELIHOODS = ("votes", "confusion", "gaussian")
@@ -62,7 +62,7 @@ class SensorModel:
         aoas = aoa_grid(step)
         grid = np.full((len(members), len(aoas)), -1, dtype=np.intp)
         for c, (m, a) in enumerate(zip(model.class_member, model.class_aoa_deg, strict=True)):
-            j = int(np.argmin(np.abs((aoas - a + 180.0) % 360.0 - 180.0)))
+            j = int(np.argmin(np.abs(aoa_difference(aoas, a))))
             grid[members.index(str(m)), j] = c
         return cls(model, members, aoas, grid, likelihood)
 

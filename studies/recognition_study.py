@@ -22,7 +22,7 @@ from tqdm import tqdm
 from trusstouch.jobs.cluster import dask_client
 from trusstouch.sim.grasp import SimSettings, cached_world
 from trusstouch.sim.gripper_description import GripperDescription, load_gripper
-from trusstouch.skills.catalogue import Catalogue, Member, load_catalogue, wrap_aoa
+from trusstouch.skills.catalogue import Catalogue, load_catalogue, wrap_aoa
 from trusstouch.skills.dataset import Dataset, load_dataset
 from trusstouch.skills.files import write_text_atomic
 from trusstouch.skills.model import TactileModel, train_model
@@ -82,11 +82,6 @@ class Episode:
     reason: str
 
 
-def same_pose(member: Member, aoa_a_deg: float, aoa_b_deg: float) -> bool:
-    """Whether two AoAs give the member the same contact geometry (equal up to symmetry)."""
-    return bool(np.isclose(member.canonical_aoa(aoa_a_deg), member.canonical_aoa(aoa_b_deg)))
-
-
 def _key(member: str, aoa: float) -> str:
     return f"{member}@{round(aoa)}"
 
@@ -140,7 +135,7 @@ def run_episodes(
                 aoa = float(wrap_aoa(aoa + (rec.next_shift_deg or 0.0)))
         r = rec.result
         ok_member = r.member == member_id
-        ok_pair = ok_member and same_pose(member, r.aoa_deg, aoa)
+        ok_pair = ok_member and member.same_pose(r.aoa_deg, aoa)
         episodes.append(Episode(member_id, start, ok_member, ok_pair, r.grasps, r.reason))
         if (member_id, start) in keep_history:
             kept[_key(member_id, start)] = r

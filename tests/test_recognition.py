@@ -210,11 +210,10 @@ def test_recognition_study_end_to_end(small: Path, tmp_path: Path) -> None:
 
 def test_symmetric_members_count_symmetric_aoas_as_the_same_pose() -> None:
     from trusstouch.skills.catalogue import load_catalogue
-    from trusstouch.studies.recognition_study import same_pose
 
     c = load_catalogue()
-    assert same_pose(c.member("IPE80"), 0.0, 180.0)
-    assert same_pose(c.member("SHS50x50x4"), -80.0, 10.0)
-    assert same_pose(c.member("CHS48.3x3.2"), 30.0, -150.0)
-    assert not same_pose(c.member("L50x50x5"), 0.0, 180.0)
-    assert not same_pose(c.member("IPE80"), 0.0, 90.0)
+    assert c.member("IPE80").same_pose(0.0, 180.0)
+    assert c.member("SHS50x50x4").same_pose(-80.0, 10.0)
+    assert c.member("CHS48.3x3.2").same_pose(30.0, -150.0)
+    assert not c.member("L50x50x5").same_pose(0.0, 180.0)
+    assert not c.member("IPE80").same_pose(0.0, 90.0)

@@ -154,7 +154,7 @@ def test_requests_are_validated_and_state_is_published(node: Node) -> None:
         assert "already holding" in twice.error
         assert _wait(gripper.release()) is RequestState.DONE
         deadline = time.monotonic() + 3
-        while not states[opened:] or states[-1]["holding"] and time.monotonic() < deadline:
+        while (not states[opened:] or states[-1]["holding"]) and time.monotonic() < deadline:
             time.sleep(0.02)
         sub.undeclare()
     after = [s["holding"] for s in states[opened:]]
