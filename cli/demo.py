@@ -18,6 +18,8 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from markupsafe import Markup
+
 from trusstouch.bt.missions import load_mission, route_targets
 from trusstouch.bt.runner import jsonl_sink
 from trusstouch.cli.compose import run_mission
@@ -41,7 +43,7 @@ from trusstouch.skills.model import train_model
 from trusstouch.studies.recognition_report import write_recognition_report
 from trusstouch.studies.recognition_study import run_recognition_study
 
-INTRO = (
+INTRO = Markup(
     "A biped climbing robot (two soft grippers #6 on a seven-joint arm) climbs the route of "
     "<code>{mission}</code> up a lattice-tower section in the embedded PyBullet simulation. "
     "At each member it recognises the profile and the angle-of-approach by touch, regrasping "
@@ -145,29 +147,31 @@ def run_demo(
             Section(
                 f"Dataset: set {target.name}",
                 [
-                    f"{r.grasps} grasps of {r.pairs} (member, AoA) pairs in {elapsed:.1f} s "
-                    f"({r.resumed_pairs} pairs resumed from an earlier run); file "
-                    f"<code>{data.name}</code>."
+                    Markup(
+                        "{} grasps of {} (member, AoA) pairs in {:.1f} s ({} pairs resumed from"
+                        " an earlier run); file <code>{}</code>."
+                    ).format(r.grasps, r.pairs, elapsed, r.resumed_pairs, data.name)
                 ],
                 images=[summed.name, pattern.name],
             ),
             Section(
                 "Realism",
                 [
-                    "Single-grasp k-NN: (member, AoA) accuracy "
-                    f"{100 * realism.pair_accuracy:.1f} %, "
-                    f"member {100 * realism.member_accuracy:.1f} %. "
-                    "<a href='realism/realism.html'>Full report</a>."
+                    Markup(
+                        "Single-grasp k-NN: (member, AoA) accuracy {:.1f} %, member {:.1f} %."
+                        " <a href='realism/realism.html'>Full report</a>."
+                    ).format(100 * realism.pair_accuracy, 100 * realism.member_accuracy)
                 ],
                 images=["realism/member_confusion.png"],
             ),
             Section(
                 f"Tower inspection: {mission.name}",
                 [
-                    f"{run.status} after {run.ticks} ticks, {run.sim_s:.1f} simulated s "
-                    f"({run.reason}). Every tick's changed nodes and belief are in "
-                    "<code>mission.jsonl</code>. "
-                    "<a href='tower/tower.html'>The inspection report</a>."
+                    Markup(
+                        "{} after {} ticks, {:.1f} simulated s ({}). Every tick's changed nodes"
+                        " and belief are in <code>mission.jsonl</code>."
+                        " <a href='tower/tower.html'>The inspection report</a>."
+                    ).format(run.status, run.ticks, run.sim_s, run.reason)
                 ],
                 [(STEP_HEADER, tower_rows)],
                 images=["tower/tower_path.png"],
@@ -175,8 +179,10 @@ def run_demo(
             Section(
                 "Active recognition",
                 [
-                    "From every starting (member, AoA) pair until the member is 99 % certain. "
-                    "<a href='recognition/recognition.html'>Full report</a>."
+                    Markup(
+                        "From every starting (member, AoA) pair until the member is 99 % certain."
+                        " <a href='recognition/recognition.html'>Full report</a>."
+                    )
                 ],
                 [(("mode", "policy", "correct member %", "mean grasps", "max grasps"), rec_rows)],
             ),

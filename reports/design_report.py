@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from markupsafe import Markup
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 from trusstouch.designer.export import Fabrication, surface
@@ -140,10 +141,18 @@ def write_design_report(
             Section(
                 "Simulated finger",
                 [
-                    f"<code>{record['files'].get('gripper', '')}</code>: {g['links']} links of"
-                    f" {g['link_length']} mm, {g['thickness']} mm thick, {g['width']} mm wide,"
-                    f" flexure torque {g['flexure_torque']:.4g} N m. Use it with"
-                    " <code>trusstouch sim collect --gripper</code>."
+                    Markup(
+                        "<code>{}</code>: {} links of {} mm, {} mm thick, {} mm wide, flexure"
+                        " torque {:.4g} N m. Use it with"
+                        " <code>trusstouch sim collect --gripper</code>."
+                    ).format(
+                        record["files"].get("gripper", ""),
+                        g["links"],
+                        g["link_length"],
+                        g["thickness"],
+                        g["width"],
+                        g["flexure_torque"],
+                    )
                 ],
             )
         )

@@ -1,4 +1,8 @@
-"""A small, dependency-free HTML report: headings, paragraphs, tables and figures."""
+"""A small HTML report: headings, paragraphs, tables and figures.
+
+Every text is escaped: a paragraph with markup of the report's own (a link, a code span) is
+a :class:`markupsafe.Markup`, built with ``Markup(...).format(...)`` so that the values put
+into it are escaped too."""
 
 from __future__ import annotations
 
@@ -6,6 +10,8 @@ import html
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from markupsafe import Markup, escape
 
 from trusstouch.skills.files import write_text_atomic
 
@@ -33,7 +39,8 @@ class Row:
 @dataclass
 class Section:
     heading: str
-    paragraphs: list[str] = field(default_factory=list)
+    paragraphs: list[str | Markup] = field(default_factory=list)
+    """Plain text (escaped), or :class:`markupsafe.Markup`."""
     tables: list[tuple[Sequence[str], Sequence[Sequence[object] | Row]]] = field(
         default_factory=list
     )
@@ -66,7 +73,7 @@ def render(title: str, sections: Sequence[Section]) -> str:
     ]
     for s in sections:
         out.append(f"<h2>{html.escape(s.heading)}</h2>")
-        out += [f"<p>{p}</p>" for p in s.paragraphs]  # paragraphs may carry markup
+        out += [f"<p>{escape(p)}</p>" for p in s.paragraphs]
         for header, rows in s.tables:
             out.append(
                 "<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in header) + "</tr>"

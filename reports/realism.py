@@ -11,6 +11,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+from markupsafe import Markup
 from sklearn.metrics import confusion_matrix
 from sklearn.model_selection import StratifiedKFold, cross_val_predict
 from sklearn.neighbors import KNeighborsClassifier
@@ -117,12 +118,13 @@ def realism_report(
     save_figure(f, out / "member_confusion.png")
     write_text_atomic(out / "realism.json", json.dumps(asdict(fig), indent=2))
     verdict = (
-        f"<span class='warn'>Too easy: single-grasp (member, AoA) accuracy above "
-        f"{100 * TOO_EASY_PAIR_ACCURACY:.0f} %: revisit contact, compliance and noise.</span>"
+        Markup(
+            "<span class='warn'>Too easy: single-grasp (member, AoA) accuracy above {:.0f} %:"
+            " revisit contact, compliance and noise.</span>"
+        )
         if fig.too_easy
-        else f"<span class='ok'>Not trivially separable</span> (threshold "
-        f"{100 * TOO_EASY_PAIR_ACCURACY:.0f} %)."
-    )
+        else Markup("<span class='ok'>Not trivially separable</span> (threshold {:.0f} %).")
+    ).format(100 * TOO_EASY_PAIR_ACCURACY)
     rows = [
         ("(member, AoA) accuracy, FSR + encoder", fig.pair_accuracy),
         ("(member, AoA) accuracy, FSR only", fig.pair_accuracy_fsr_only),
@@ -138,9 +140,10 @@ def realism_report(
             Section(
                 "Single-grasp separability",
                 [
-                    f"{len(ds)} grasps, {len(np.unique(y))} (member, AoA) classes, "
-                    f"{ds.meta.grasps_per_aoa} grasps each; k-NN (k = 5, standardised inputs), "
-                    f"{folds}-fold stratified cross-validation. {verdict}"
+                    Markup(
+                        "{} grasps, {} (member, AoA) classes, {} grasps each; k-NN (k = 5,"
+                        " standardised inputs), {}-fold stratified cross-validation. {}"
+                    ).format(len(ds), len(np.unique(y)), ds.meta.grasps_per_aoa, folds, verdict)
                 ],
                 [(("figure", "value"), rows)],
                 ["member_confusion.png"],
