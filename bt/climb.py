@@ -39,6 +39,7 @@ from trusstouch.bt.behaviours import (
 from trusstouch.bt.recognise_beam import create_recognise_beam_subtree
 from trusstouch.skills.climber_interface import Climber
 from trusstouch.skills.climbing_safety import secure_grasp
+from trusstouch.skills.errors import InputError
 from trusstouch.skills.gripper_interface import Gripper, Request
 from trusstouch.skills.model import TactileModel
 
@@ -375,10 +376,10 @@ def create_climb_to_member(
     no way to the member (even after shifting the hold) climbs a route of other members,
     each recognised and checked like this one, to where there is a way."""
     if not member:
-        raise ValueError("climb_to_member needs a member to climb to")
+        raise InputError("climb_to_member needs a member to climb to")
     recognition = recognition_params(policy, confidence, budget, timeout_s, seed)
     if not 0.0 <= at <= 1.0 or not 0.0 < tolerance <= 0.5:
-        raise ValueError(f"climb_to_member: at {at} must be in [0, 1], tolerance in (0, 0.5]")
+        raise InputError(f"climb_to_member: at {at} must be in [0, 1], tolerance in (0, 0.5]")
     looks = [
         py_trees.composites.Sequence(
             title,

@@ -15,6 +15,7 @@ from trusstouch.bt.missions import Mission
 from trusstouch.bt.recognise_beam import create_recognise_beam_subtree
 from trusstouch.bt.runner import MissionRun
 from trusstouch.skills.climber_interface import Climber, FreeGripper
+from trusstouch.skills.errors import InputError
 from trusstouch.skills.gripper_interface import Gripper, Request, RequestState
 from trusstouch.skills.job import JobResult, Recognition
 from trusstouch.skills.model import TactileModel
@@ -182,7 +183,7 @@ class ClimberJobs:
 
     def mission(self) -> MissionJob:
         if self._mission is None:
-            raise ValueError("this robot has no mission to run")
+            raise InputError("this robot has no mission to run")
         return MissionJob(self._mission, self.climber, self.model, self.clock, self.after_tick)
 
     def gripper(self, end: int, grab: bool) -> RequestJob:

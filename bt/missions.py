@@ -37,6 +37,7 @@ import yaml
 from py_trees.common import Access, Status
 
 from trusstouch.bt.behaviours import NAMESPACE
+from trusstouch.skills.errors import InputError
 
 SCHEMA = "trusstouch-mission/1"
 GROUP = "trusstouch.skills"
@@ -47,7 +48,7 @@ FAULTS: dict[str, type] = {"dead_fsr": int, "slip": bool, "silent": bool, "after
 """``world.faults``: the fields of ``sim.climber.ClimberFaults`` and their types."""
 
 
-class MissionError(ValueError):
+class MissionError(InputError):
     """A mission file that does not validate; ``problems`` holds one line per problem."""
 
     def __init__(self, problems: list[str]) -> None:
@@ -137,7 +138,7 @@ def parse_fault(text: str) -> tuple[str, int | bool]:
     value: Any = yaml.safe_load(raw) if sep else (True if FAULTS.get(name) is bool else None)
     problem = fault_problem(name, value)
     if problem is not None:
-        raise ValueError(f"--fault {text}: {name}: {problem}")
+        raise InputError(f"--fault {text}: {name}: {problem}")
     return name, value
 
 

@@ -28,6 +28,7 @@ from py_trees.common import Access, Status
 from trusstouch.bt.behaviours import NAMESPACE, Release
 from trusstouch.bt.climb import CLIMB, climber_of, create_climb_to_member, recognition_params
 from trusstouch.skills.climber_interface import Climber
+from trusstouch.skills.errors import InputError
 
 log = logging.getLogger(__name__)
 
@@ -208,10 +209,10 @@ def create_climb_route(
     robot plans; every member on the way is climbed as by ``climb_to_member`` with the
     given recognition parameters."""
     if not goal:
-        raise ValueError("climb_route needs a goal member")
+        raise InputError("climb_route needs a goal member")
     if at is not None and not 0.0 <= at <= 1.0:
-        raise ValueError(f"climb_route: at {at} must be in [0, 1]")
+        raise InputError(f"climb_route: at {at} must be in [0, 1]")
     if not 0.0 < tolerance <= 0.5 or replans < 0:
-        raise ValueError("climb_route: tolerance must be in (0, 0.5] and replans >= 0")
+        raise InputError("climb_route: tolerance must be in (0, 0.5] and replans >= 0")
     step = recognition_params(policy, confidence, budget, timeout_s, seed)
     return ClimbRoute(name, goal, at, tolerance, replans, step)

@@ -24,6 +24,7 @@ from trusstouch.bt.behaviours import NAMESPACE
 from trusstouch.bt.climb import CLIMB
 from trusstouch.bt.missions import Mission, build_tree
 from trusstouch.skills.climber_interface import Climber
+from trusstouch.skills.errors import InputError
 from trusstouch.skills.model import TactileModel
 
 TICK_S = 0.05
@@ -88,9 +89,9 @@ def read_log(path: Path) -> list[dict[str, Any]]:
         try:
             entry = json.loads(line)
         except json.JSONDecodeError as e:
-            raise ValueError(f"{path}:{n}: not JSON: {e.msg}") from None
+            raise InputError(f"{path}:{n}: not JSON: {e.msg}") from None
         if not isinstance(entry, dict):
-            raise ValueError(f"{path}:{n}: not a log entry (a JSON object)")
+            raise InputError(f"{path}:{n}: not a log entry (a JSON object)")
         entries.append(entry)
     return entries
 

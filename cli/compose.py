@@ -26,6 +26,7 @@ from trusstouch.sim.sim_gripper import SimClock, SimGripper, SimMember
 from trusstouch.sim.truss import load_tower
 from trusstouch.skills.catalogue import load_catalogue
 from trusstouch.skills.climber_interface import FreeGripper
+from trusstouch.skills.errors import InputError
 from trusstouch.skills.model import TactileModel
 
 
@@ -64,7 +65,7 @@ def run_mission(
                     on_climber(climber)
                 return result
         if not mission.world:
-            raise ValueError(f"{mission.source}: the world needs members or a tower to run")
+            raise InputError(f"{mission.source}: the world needs members or a tower to run")
         members = [SimMember(catalogue.member(m.member), m.aoa_deg) for m in mission.world]
         gripper = SimGripper(world, members, clock, seed=seed)
         return tick_mission(mission, model, {"gripper": gripper}, clock, advance, sinks, max_sim_s)
@@ -87,7 +88,7 @@ def run_mission_over_zenoh(
         time.sleep(TICK_S / 10)
 
     if mission.faults:
-        raise ValueError(
+        raise InputError(
             f"{mission.source}: world.faults are injected by the embedded simulator, not over zenoh"
         )
     if mission.start is not None:

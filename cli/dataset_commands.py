@@ -1,4 +1,5 @@
-"""`trusstouch dataset ...`: check, plot and judge the realism of a dataset."""
+"""`trusstouch dataset ...`: check, plot and judge the realism of a dataset; and
+`trusstouch train`, a model from one."""
 
 from __future__ import annotations
 
@@ -43,5 +44,23 @@ def realism(args: argparse.Namespace) -> int:
     print(
         f"{args.out_dir / 'realism.html'}: (member, AoA) accuracy {100 * r.pair_accuracy:.1f} %, "
         f"member {100 * r.member_accuracy:.1f} %, {'TOO EASY' if r.too_easy else 'not trivial'}"
+    )
+    return 0
+
+
+def train(args: argparse.Namespace) -> int:
+    import time
+
+    from trusstouch.skills.model import train_model
+
+    ds = load_dataset(args.dataset)
+    t0 = time.perf_counter()
+    model = train_model(ds, n_trees=args.trees, use_encoder=not args.fsr_only, seed=args.seed)
+    fit_s = time.perf_counter() - t0
+    model.save(args.out)
+    print(
+        f"{args.out}: {model.forest.n_trees} trees over {len(model.classes)} classes, "
+        f"{model.n_features} inputs, trained on {len(ds)} grasps in {fit_s:.1f} s "
+        f"({args.out.stat().st_size / 1e6:.1f} MB)"
     )
     return 0

@@ -11,6 +11,7 @@ from tqdm import tqdm
 
 from trusstouch.designer.linsolve import SOLVER_NAMES
 from trusstouch.designer.state import IterationRecord
+from trusstouch.skills.errors import InputError
 from trusstouch.studies.design_run import CASES, DesignRequest, run_design
 
 
@@ -39,6 +40,7 @@ def add_design_parser(sub: Any) -> None:
     p.add_argument("--solver", choices=SOLVER_NAMES, default="auto", help="linear solver")
     p.add_argument("--out", type=Path, required=True, help="folder; the design goes in OUT/ID")
     p.add_argument("--resume", action="store_true", help="continue from OUT/ID/checkpoint.npz")
+    p.set_defaults(func=design)
 
 
 def _request(args: argparse.Namespace) -> DesignRequest:
@@ -46,7 +48,7 @@ def _request(args: argparse.Namespace) -> DesignRequest:
         try:
             doc = json.loads(args.request.read_text())
         except json.JSONDecodeError as e:
-            raise ValueError(f"{args.request}: not JSON ({e})") from e
+            raise InputError(f"{args.request}: not JSON ({e})") from e
         return DesignRequest.from_dict(doc)
     options: dict[str, Any] = {
         k: v
@@ -66,7 +68,7 @@ def _request(args: argparse.Namespace) -> DesignRequest:
         if args.alpha is not None:
             options["alpha"] = args.alpha
     elif args.dim == 3 or args.alpha is not None or args.nelz is not None:
-        raise ValueError("--dim 3, --nelz and --alpha apply to the gripper case only")
+        raise InputError("--dim 3, --nelz and --alpha apply to the gripper case only")
     fab = {
         k: v
         for k, v in {

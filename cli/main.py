@@ -1,20 +1,22 @@
-"""`trusstouch`: one command, a subcommand per area.
+"""`trusstouch`: one command, a subcommand per area (each sets its handler with
+``set_defaults(func=...)``).
 
-Errors that name a bad input (a file, a value) end with exit status 2 and one line saying
-what is wrong; an interrupted long job says how to resume it.
+The project's own input errors (:class:`~trusstouch.skills.errors.InputError`, and a file
+that is not there) end with exit status 2 and one line saying what is wrong; any other
+exception is a bug and keeps its traceback. An interrupted long job says how to resume it.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import logging
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from trusstouch.skills.catalogue import CatalogueError, load_catalogue
-from trusstouch.skills.dataset import DatasetError
-from trusstouch.skills.model import ModelError
+from trusstouch.skills.errors import InputError
 
 
 def _add_common(p: argparse.ArgumentParser, gripper: bool = False) -> None:
@@ -54,14 +56,22 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="trusstouch", description="Tactile recognition of truss beam members."
     )
+    parser.add_argument(
+        "--log-level",
+        default="warning",
+        choices=["debug", "info", "warning", "error"],
+        help="what the libraries log to stderr (default: warning)",
+    )
     sub = parser.add_subparsers(dest="area", required=True)
 
     cat = sub.add_parser("catalogue", help="beam members and target sets").add_subparsers(
         dest="command", required=True
     )
     p = cat.add_parser("list", help="members with their section figures, and the target sets")
+    p.set_defaults(func=_lazy("catalogue_commands", "list_members"))
     _add_common(p)
     p = cat.add_parser("figure", help="draw the AoA convention of every shape family (PNG)")
+    p.set_defaults(func=_lazy("catalogue_commands", "figure"))
     _add_common(p)
     p.add_argument("--out", type=Path, default=Path("aoa_convention.png"))
 
@@ -69,12 +79,14 @@ def build_parser() -> argparse.ArgumentParser:
         dest="command", required=True
     )
     p = sim.add_parser("show", help="grasp once; PNGs of the grasp and of its FSR pattern")
+    p.set_defaults(func=_lazy("sim_commands", "show_command"))
     _add_common(p, gripper=True)
     p.add_argument("--member", required=True)
     p.add_argument("--aoa", type=float, required=True, help="angle-of-approach, degrees")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out-dir", type=Path, default=Path("."))
     p = sim.add_parser("collect", help="collect a tactile dataset (resumable)")
+    p.set_defaults(func=_lazy("sim_commands", "collect_command"))
     _add_common(p, gripper=True)
     p.add_argument("--set", required=True, dest="target_set", help="target set name, e.g. 3")
     p.add_argument("--grasps-per-aoa", type=int, default=20)
@@ -93,8 +105,10 @@ def build_parser() -> argparse.ArgumentParser:
         dest="command", required=True
     )
     p = ds.add_parser("check", help="validate a dataset and summarise it")
+    p.set_defaults(func=_lazy("dataset_commands", "check"))
     p.add_argument("dataset", type=Path)
     p = ds.add_parser("plots", help="summed FSR against AoA; averaged patterns side by side")
+    p.set_defaults(func=_lazy("dataset_commands", "plots"))
     p.add_argument("dataset", type=Path)
     p.add_argument("--out-dir", type=Path, default=Path("."))
     p.add_argument(
@@ -104,6 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="members whose patterns to compare (default: the first two)",
     )
     p = ds.add_parser("realism", help="report how separable single grasps are")
+    p.set_defaults(func=_lazy("dataset_commands", "realism"))
     _add_common(p)
     p.add_argument("dataset", type=Path)
     p.add_argument("--out-dir", type=Path, default=Path("realism"))
@@ -111,6 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
         dest="command", required=True
     )
     p = study.add_parser("classifiers", help="compare the thesis's classifiers (chapter 4)")
+    p.set_defaults(func=_lazy("study_commands", "classifiers"))
     p.add_argument(
         "--dataset",
         type=Path,
@@ -124,6 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_cluster(p)
 
     p = study.add_parser("recognition", help="recognise from every starting pair (chapter 5)")
+    p.set_defaults(func=_lazy("study_commands", "recognition"))
     p.add_argument("--dataset", type=Path, required=True)
     p.add_argument("--out-dir", type=Path, default=Path("recognition"))
     p.add_argument(
@@ -142,6 +159,7 @@ def build_parser() -> argparse.ArgumentParser:
         dest="command", required=True
     )
     p = serve.add_parser("sim", help="the simulator as a zenoh node (gripper protocol)")
+    p.set_defaults(func=_lazy("serve_commands", "serve_sim"))
     _add_node(p, robot="sim-robot")
     p.add_argument("--mission", type=Path, help="take the world's members from a mission file")
     p.add_argument("--member", default="L50x50x5")
@@ -157,6 +175,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = serve.add_parser(
         "climber", help="the simulated climbing robot as a zenoh node (grippers end0, end1)"
     )
+    p.set_defaults(func=_lazy("serve_commands", "serve_climber"))
     _add_node(p, robot="sim-robot")
     p.add_argument("--mission", type=Path, required=True, help="a tower mission: its world")
     p.add_argument("--seed", type=int, default=0)
@@ -167,6 +186,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = serve.add_parser(
         "mavlink", help="the ground-station link (MAVLink 2) to the simulated climbing robot"
     )
+    p.set_defaults(func=_lazy("serve_commands", "serve_mavlink"))
     p.add_argument("--device", default="udpin:0.0.0.0:14550", help="a pymavlink address")
     p.add_argument("--model", type=Path, required=True, help="model file (trusstouch train)")
     p.add_argument(
@@ -185,10 +205,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = serve.add_parser(
         "designer", help="the gripper topology designer as a zenoh service (queued requests)"
     )
+    p.set_defaults(func=_lazy("serve_commands", "serve_designer"))
     p.add_argument("--out-dir", type=Path, required=True, help="designs go in OUT_DIR/<id>/")
     _add_node(p, robot="designer")
 
     p = serve.add_parser("gripper", help="bridge a real gripper's serial link to zenoh")
+    p.set_defaults(func=_lazy("serve_commands", "serve_gripper"))
     p.add_argument("--serial", required=True, help="serial port, e.g. /dev/ttyACM0")
     p.add_argument("--baud", type=int, default=115200)
     _add_node(p, robot="robot")
@@ -206,20 +228,25 @@ def build_parser() -> argparse.ArgumentParser:
         description="Options after `gcs` go to MAVProxy, e.g. "
         "`trusstouch gcs --master=udpout:ROBOT:14550`.",
     )
+    p.set_defaults(func=_gcs)
 
     mission = sub.add_parser("mission", help="mission files").add_subparsers(
         dest="command", required=True
     )
     p = mission.add_parser("validate", help="check a mission file and its world (file, line, key)")
+    p.set_defaults(func=_lazy("mission_commands", "validate"))
     p.add_argument("mission", type=Path)
     p = mission.add_parser(
         "check-log", help="check the safety rule from a run log's climber states"
     )
+    p.set_defaults(func=_lazy("mission_commands", "check_log"))
     p.add_argument("log", type=Path, help="a JSONL run log (mission run --log)")
     p = mission.add_parser("render", help="draw the mission's tree (.dot, .png or .svg)")
+    p.set_defaults(func=_lazy("mission_commands", "render"))
     p.add_argument("mission", type=Path)
     p.add_argument("--out", type=Path, required=True)
     p = mission.add_parser("run", help="run a mission on the embedded simulator")
+    p.set_defaults(func=_lazy("mission_commands", "run"))
     p.add_argument("mission", type=Path)
     p.add_argument("--model", type=Path, required=True, help="model file (trusstouch train)")
     p.add_argument("--log", type=Path, help="JSONL run log: changed nodes and belief per tick")
@@ -261,6 +288,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
 
     p = sub.add_parser("train", help="train the recogniser's model (forest + Gaussian stats)")
+    p.set_defaults(func=_lazy("dataset_commands", "train"))
     p.add_argument("--dataset", type=Path, required=True)
     p.add_argument("--out", type=Path, required=True, help="model file to write")
     p.add_argument("--trees", type=int, default=100)
@@ -269,121 +297,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _train(args: argparse.Namespace) -> int:
-    import time
+def _lazy(module: str, name: str) -> Callable[[argparse.Namespace], int]:
+    """A subcommand's handler, imported when it runs (so that ``--help`` and a quick
+    command do not load PyBullet, zenoh and dask)."""
 
-    from trusstouch.skills.dataset import load_dataset
-    from trusstouch.skills.model import train_model
+    def run(args: argparse.Namespace) -> int:
+        handler = getattr(importlib.import_module(f"trusstouch.cli.{module}"), name)
+        return int(handler(args))
 
-    ds = load_dataset(args.dataset)
-    t0 = time.perf_counter()
-    model = train_model(ds, n_trees=args.trees, use_encoder=not args.fsr_only, seed=args.seed)
-    fit_s = time.perf_counter() - t0
-    model.save(args.out)
-    print(
-        f"{args.out}: {model.forest.n_trees} trees over {len(model.classes)} classes, "
-        f"{model.n_features} inputs, trained on {len(ds)} grasps in {fit_s:.1f} s "
-        f"({args.out.stat().st_size / 1e6:.1f} MB)"
-    )
-    return 0
+    return run
 
 
-def _run(args: argparse.Namespace) -> int:
-    if args.area == "catalogue":
-        catalogue = load_catalogue(args.catalogue)
-        if args.command == "list":
-            for m in catalogue.members.values():
-                s = m.section
-                print(
-                    f"{m.id:14s} {m.family.name:16s} {m.standard:11s} "
-                    f"A = {s.area_mm2 / 100:6.2f} cm2  {s.mass_kg_m:6.2f} kg/m"
-                )
-            for t in catalogue.sets.values():
-                n = sum(1 for _ in t.pairs())
-                print(
-                    f"set {t.name}: {t.title} ({n} member-AoA pairs): "
-                    + ", ".join(m.id for m in t.members)
-                )
-            return 0
-        from trusstouch.reports.aoa_convention import aoa_convention_figure
+def _gcs(args: argparse.Namespace) -> int:
+    from trusstouch.drivers.mavlink_dialect import run_mavproxy
 
-        print(aoa_convention_figure(catalogue, args.out))
-        return 0
-    if args.area == "train":
-        return _train(args)
-    if args.area == "tower":
-        return int(args.tower_command(args))
-    if args.area == "design":
-        from trusstouch.cli.design_command import design
-
-        return design(args)
-    if args.area == "gcs":
-        from trusstouch.drivers.mavlink_dialect import run_mavproxy
-
-        return run_mavproxy(args.mavproxy)
-    if args.area == "serve":
-        from trusstouch.cli import serve_commands as serve
-
-        return {
-            "sim": serve.serve_sim,
-            "climber": serve.serve_climber,
-            "mavlink": serve.serve_mavlink,
-            "gripper": serve.serve_gripper,
-            "designer": serve.serve_designer,
-        }[args.command](args)
-    if args.area == "mission":
-        from trusstouch.cli import mission_commands
-
-        return {
-            "validate": mission_commands.validate,
-            "check-log": mission_commands.check_log,
-            "render": mission_commands.render,
-            "run": mission_commands.run,
-        }[args.command](args)
-    if args.area == "study" and args.command == "recognition":
-        from trusstouch.studies.recognition_report import write_recognition_report
-        from trusstouch.studies.recognition_study import run_recognition_study
-
-        rec = run_recognition_study(
-            args.dataset,
-            args.out_dir,
-            taus=args.taus,
-            closed_loop=not args.no_closed_loop,
-            confidence=args.confidence,
-            budget=args.budget,
-            seed=args.seed,
-            workers=args.workers,
-            scheduler=args.scheduler,
-        )
-        for r in rec["results"]:
-            print(
-                f"{r['mode']:12s} {r['policy']:20s} member {r['correct_member_pct']:5.1f} % "
-                f"pair {r['correct_pair_pct']:5.1f} % grasps mean {r['mean_grasps']:.2f} "
-                f"median {r['median_grasps']:.0f} max {r['max_grasps']}"
-            )
-        print(write_recognition_report(rec, args.out_dir))
-        return 0
-    if args.area == "study":
-        from trusstouch.studies.classifier_report import write_classifier_report
-        from trusstouch.studies.classifier_study import run_classifier_study
-
-        doc = run_classifier_study(
-            args.dataset,
-            args.out_dir,
-            rounds=args.rounds,
-            seed=args.seed,
-            workers=args.workers,
-            scheduler=args.scheduler,
-        )
-        print(write_classifier_report(doc, args.out_dir))
-        return 0
-    if args.area == "sim":
-        from trusstouch.cli.sim_commands import collect_command, show_command
-
-        return show_command(args) if args.command == "show" else collect_command(args)
-    from trusstouch.cli.dataset_commands import check, plots, realism
-
-    return {"check": check, "plots": plots, "realism": realism}[args.command](args)
+    return run_mavproxy(args.mavproxy)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -393,9 +321,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.mavproxy = rest  # MAVProxy's own options
     elif rest:
         parser.error(f"unrecognized arguments: {' '.join(rest)}")
+    logging.basicConfig(
+        level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s"
+    )
     try:
-        return _run(args)
-    except (CatalogueError, DatasetError, ModelError, ValueError, OSError) as e:
+        return int(args.func(args))
+    except (InputError, FileNotFoundError, IsADirectoryError, NotADirectoryError) as e:
         print(f"trusstouch: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -23,6 +23,7 @@ from trusstouch.bt.missions import (
     unknown_members,
 )
 from trusstouch.cli.serve_commands import tls_files
+from trusstouch.skills.errors import InputError
 
 
 def _pad_problem(index: int) -> str | None:
@@ -70,11 +71,11 @@ def with_cli_faults(mission: Mission, options: list[str] | None) -> Mission:
         return mission
     given = dict(parse_fault(o) for o in options)
     if mission.start is None:
-        raise ValueError(f"--fault: {mission.source} has no climbing robot (world.tower)")
+        raise InputError(f"--fault: {mission.source} has no climbing robot (world.tower)")
     pad = given.get("dead_fsr")
     why = None if pad is None else _pad_problem(int(pad))
     if why is not None:
-        raise ValueError(f"--fault dead_fsr={pad}: {why}")
+        raise InputError(f"--fault dead_fsr={pad}: {why}")
     return dataclasses.replace(mission, faults={**mission.faults, **given})
 
 
@@ -118,7 +119,7 @@ def render(args: argparse.Namespace) -> int:
     elif out.suffix in (".png", ".svg"):
         draw_tree(tree, out)
     else:
-        raise ValueError(f"render to .dot, .png or .svg, not {out.suffix!r}")
+        raise InputError(f"render to .dot, .png or .svg, not {out.suffix!r}")
     print(out)
     return 0
 
@@ -133,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
 
     mission = with_cli_faults(load_checked_mission(args.mission), args.fault)
     if args.report and (mission.start is None or args.driver):
-        raise ValueError("--report is for tower missions on the embedded simulator")
+        raise InputError("--report is for tower missions on the embedded simulator")
     records: list[ClimbRecord] = []
 
     def keep(climber: SimClimber) -> None:

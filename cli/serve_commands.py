@@ -16,6 +16,7 @@ from trusstouch.drivers.node import GripperNode
 from trusstouch.drivers.session import TlsFiles, open_session
 from trusstouch.sim.sim_gripper import SimMember
 from trusstouch.skills.catalogue import load_catalogue
+from trusstouch.skills.errors import InputError
 
 Served = GripperNode | ClimberNode | DesignerNode
 
@@ -24,7 +25,7 @@ def tls_files(args: argparse.Namespace) -> TlsFiles | None:
     """The TLS settings of ``--tls-*`` options (None without a CA)."""
     if args.tls_ca is None:
         if args.tls_cert or args.tls_key or args.mtls:
-            raise ValueError("--tls-cert, --tls-key and --mtls need --tls-ca")
+            raise InputError("--tls-cert, --tls-key and --mtls need --tls-ca")
         return None
     return TlsFiles(args.tls_ca, args.tls_cert, args.tls_key, args.mtls)
 
@@ -75,7 +76,7 @@ def serve_climber(args: argparse.Namespace) -> int:
 
     mission = load_mission(args.mission)
     if mission.start is None:
-        raise ValueError(f"{args.mission}: not a tower mission (world.tower and world.start)")
+        raise InputError(f"{args.mission}: not a tower mission (world.tower and world.start)")
     tower = load_tower(load_catalogue(), mission.tower_path())
     s = mission.start
     return _serve(
@@ -121,7 +122,7 @@ def serve_mavlink(args: argparse.Namespace) -> int:
     model = TactileModel.load(args.model)
     mission = load_mission(args.mission)
     if mission.start is None:
-        raise ValueError(f"{args.mission}: not a tower mission (world.tower and world.start)")
+        raise InputError(f"{args.mission}: not a tower mission (world.tower and world.start)")
     key = None if args.signing_key is None else args.signing_key.read_bytes()
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):

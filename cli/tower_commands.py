@@ -26,14 +26,14 @@ def add_tower_parser(sub: Any) -> None:
     p.add_argument("--set", dest="target_set", default="3", help="target set of the profiles")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, required=True, help="tower YAML to write")
-    p.set_defaults(tower_command=generate)
+    p.set_defaults(func=generate)
     p = tower.add_parser("route", help="a mission climbing N distinct members up a tower")
     p.add_argument("--catalogue", type=Path, help="catalogue YAML (default: the packaged one)")
     p.add_argument("--tower", type=Path, required=True, help="a tower description file")
     p.add_argument("--members", type=int, required=True, help="members to climb")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, required=True, help="mission YAML to write")
-    p.set_defaults(tower_command=route)
+    p.set_defaults(func=route)
 
 
 def generate(args: argparse.Namespace) -> int:

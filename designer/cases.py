@@ -11,6 +11,7 @@ from trusstouch.designer.problem import (
     Support,
     Symmetry,
 )
+from trusstouch.skills.errors import InputError
 
 
 def force_inverter(
@@ -76,7 +77,7 @@ def gripper_finger(
     40 x 20 x 10 in 3D; ``rmin`` defaults to 1.5 elements per 60 of height.
     """
     if dim not in (2, 3):
-        raise ValueError(f"dim must be 2 or 3, got {dim}")
+        raise InputError(f"dim must be 2 or 3, got {dim}")
     nelx = nelx or (120 if dim == 2 else 40)
     nely = nely or (60 if dim == 2 else 20)
     shape = (nelx, nely) if dim == 2 else (nelx, nely, nelz)

@@ -17,6 +17,7 @@ from stl import mesh as stl_mesh
 from trusstouch.designer.optimise import Design
 from trusstouch.designer.performance import Performance, performance
 from trusstouch.designer.symmetry import full_density
+from trusstouch.skills.errors import InputError
 from trusstouch.skills.files import atomic_path, write_text_atomic
 
 RECORD_SCHEMA = "trusstouch-design/1"
@@ -38,7 +39,7 @@ class Fabrication:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if not np.isfinite(v) or v <= 0:
-                raise ValueError(f"fabrication.{f.name} must be a positive number, got {v}")
+                raise InputError(f"fabrication.{f.name} must be a positive number, got {v}")
 
 
 def figures(design: Design, fab: Fabrication) -> Performance:
@@ -68,7 +69,7 @@ def surface(
         spacing = (h, h, h)
     padded = np.pad(x, 1)  # void all round, so the surface closes
     if padded.max() <= level:
-        raise ValueError(f"the design has no material above density {level}")
+        raise InputError(f"the design has no material above density {level}")
     verts, faces, _, _ = marching_cubes(padded, level=level, spacing=spacing)
     # Element centres sit at (i + 0.5) h; the padding shifted them by one element. The
     # density rises inwards, so marching cubes winds the triangles inwards: turn them out.

@@ -38,6 +38,7 @@ from threadpoolctl import ThreadpoolController
 from trusstouch.designer.assembly import LowerPattern
 from trusstouch.designer.multifrontal import Multifrontal
 from trusstouch.designer.multigrid import Multigrid
+from trusstouch.skills.errors import InputError
 
 try:
     import cholespy
@@ -122,12 +123,12 @@ def make_solver(pattern: LowerPattern, backend: str = "auto") -> Solver:
     available = available_backends(pattern)
     backend = resolve_backend(pattern, backend)
     if backend not in BACKENDS:
-        raise ValueError(
+        raise InputError(
             f"unknown linear-solver backend {backend!r}, expected one of {SOLVER_NAMES}"
         )
     if backend not in available:
         reason = "cholespy does not import" if backend == "cholmod" else "the matrix has no grid"
-        raise ValueError(f"backend {backend!r} is not available: {reason}")
+        raise InputError(f"backend {backend!r} is not available: {reason}")
     if backend == "multifrontal":
         assert pattern.dof_grid is not None
         return Multifrontal(pattern, pattern.dof_grid, LEAF_NODES)

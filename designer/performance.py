@@ -15,6 +15,7 @@ import numpy as np
 from trusstouch.designer.linsolve import one_blas_thread
 from trusstouch.designer.model import MechanismModel
 from trusstouch.designer.optimise import Design
+from trusstouch.skills.errors import InputError
 
 
 @dataclass(frozen=True)
@@ -52,7 +53,7 @@ def performance(
     """
     p = design.problem
     if (thickness is None) != (len(p.shape) == 3):
-        raise ValueError("thickness is required for a 2D design and meaningless in 3D")
+        raise InputError("thickness is required for a 2D design and meaningless in 3D")
     model = MechanismModel(p, solver)
     xphys = design.densities.ravel()
     l_in, l_out = model.input.selector, model.output.selector

@@ -18,6 +18,8 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from trusstouch.skills.errors import InputError
+
 AXES = ("x", "y", "z")
 OPTIMISERS = ("oc", "mma")
 _TOL = 1e-9
@@ -34,7 +36,7 @@ _SCALARS: dict[str, tuple[float, bool, float, bool]] = {
 }
 
 
-class ProblemError(ValueError):
+class ProblemError(InputError):
     """A design request that cannot be solved; the message names the offending field."""
 
 

@@ -13,6 +13,7 @@ from numpy.typing import NDArray
 
 from trusstouch.designer.mma import MMAState
 from trusstouch.designer.problem import DesignProblem
+from trusstouch.skills.errors import InputError
 
 
 @dataclass(frozen=True)
@@ -83,7 +84,7 @@ def load_state(path: Path, problem: DesignProblem) -> LoopState:
     """The state saved at ``path``; refuses a checkpoint of a different problem."""
     with np.load(Path(path)) as data:
         if str(data["problem"]) != _fingerprint(problem):
-            raise ValueError(f"checkpoint {path} belongs to a different design problem")
+            raise InputError(f"checkpoint {path} belongs to a different design problem")
         mma = None
         if "mma_iteration" in data:
             mma = MMAState(

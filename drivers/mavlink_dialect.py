@@ -19,6 +19,8 @@ import pymavlink
 import pymavlink.dialects.v20
 from pymavlink.generator import mavgen, mavparse
 
+from trusstouch.skills.errors import InputError
+
 DIALECT = "trusstouch"
 XML = Path(__file__).with_name(f"{DIALECT}.xml")
 _INCLUDES = ("common.xml", "standard.xml", "minimal.xml")
@@ -80,7 +82,7 @@ def run_mavproxy(argv: list[str]) -> int:
     import runpy
 
     if importlib.util.find_spec("MAVProxy") is None:
-        raise ValueError("MAVProxy is not installed: pip install 'trusstouch[gcs]'")
+        raise InputError("MAVProxy is not installed: pip install 'trusstouch[gcs]'")
     load()
     sys.argv = ["mavproxy.py", f"--dialect={DIALECT}", *argv]
     try:

@@ -16,6 +16,7 @@ from pymavlink import mavutil
 
 from trusstouch.drivers.mavlink_dialect import DIALECT, load
 from trusstouch.skills.climber_interface import Climber
+from trusstouch.skills.errors import InputError
 from trusstouch.skills.job import Job, JobFactory, Pausable, Recognition
 
 mav: Any = load()
@@ -58,7 +59,7 @@ class GroundLink:
 
     def __post_init__(self) -> None:
         if self.signing_key is not None and len(self.signing_key) != 32:
-            raise ValueError("a MAVLink 2 signing key has 32 bytes")
+            raise InputError("a MAVLink 2 signing key has 32 bytes")
         self.conn: Any = mavutil.mavlink_connection(
             self.device,
             source_system=self.system_id,

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from trusstouch.skills.errors import InputError
 from trusstouch.skills.tactile import Observation
 
 OPS = ("grasp", "release", "rotate", "status", "calibrate")
@@ -22,7 +23,7 @@ MAX_PAYLOAD_BYTES = 64 * 1024
 MAX_SHIFT_DEG = 360.0
 
 
-class ProtocolError(ValueError):
+class ProtocolError(InputError):
     """A request the node refuses: ``code`` is machine-readable, the message says why."""
 
     def __init__(self, code: str, message: str) -> None:

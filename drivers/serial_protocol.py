@@ -8,13 +8,14 @@ from typing import Protocol
 
 import numpy as np
 
+from trusstouch.skills.errors import InputError
 from trusstouch.skills.tactile import Observation
 
 GRASP_TIMEOUT_S = 3.0
 COMMAND_TIMEOUT_S = 1.0
 
 
-class SerialFrameError(ValueError):
+class SerialFrameError(InputError):
     """A line with a wrong checksum or shape."""
 
 

@@ -14,6 +14,8 @@ from typing import Self
 
 import zenoh
 
+from trusstouch.skills.errors import InputError
+
 
 @dataclass(frozen=True)
 class TlsFiles:
@@ -51,7 +53,7 @@ def session_config(
     """A session config: ``mode`` peer, client or router; endpoints like tcp/127.0.0.1:7447
     or tls/localhost:7447."""
     if mode not in ("peer", "client", "router"):
-        raise ValueError(f"zenoh mode must be peer, client or router, got {mode!r}")
+        raise InputError(f"zenoh mode must be peer, client or router, got {mode!r}")
     cfg = zenoh.Config()
     cfg.insert_json5("mode", json.dumps(mode))
     cfg.insert_json5("scouting/multicast/enabled", "false")

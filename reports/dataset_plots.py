@@ -9,13 +9,14 @@ from numpy.typing import NDArray
 
 from trusstouch.reports.figures import new_figure, save_figure
 from trusstouch.skills.dataset import Dataset
+from trusstouch.skills.errors import InputError
 
 
 def mean_pattern(ds: Dataset, member: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """AoAs and the mean FSR counts of ``member`` at each (rows: AoA, columns: sensor)."""
     sel = ds.member == member
     if not sel.any():
-        raise ValueError(
+        raise InputError(
             f"member {member!r} is not in the dataset; it has {sorted(set(ds.member))}"
         )
     aoas = np.unique(ds.aoa_deg[sel])

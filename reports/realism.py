@@ -22,6 +22,7 @@ from trusstouch.reports.figures import new_figure, save_figure
 from trusstouch.reports.html import Section, write_report
 from trusstouch.skills.catalogue import Catalogue, aoa_difference
 from trusstouch.skills.dataset import LABEL_SEPARATOR, Dataset
+from trusstouch.skills.errors import InputError
 from trusstouch.skills.files import write_text_atomic
 
 TOO_EASY_PAIR_ACCURACY = 0.97
@@ -56,7 +57,7 @@ def realism_report(
     counts = np.unique(y, return_counts=True)[1]
     folds = int(min(folds, counts.min()))
     if folds < 2:
-        raise ValueError("the realism report needs at least 2 grasps of every (member, AoA)")
+        raise InputError("the realism report needs at least 2 grasps of every (member, AoA)")
     cv = StratifiedKFold(folds, shuffle=True, random_state=seed)
     pred = cross_val_predict(_classifier(), ds.features(encoder=True), y, cv=cv)
     pred_fsr = cross_val_predict(_classifier(), ds.features(encoder=False), y, cv=cv)

@@ -32,6 +32,7 @@ from trusstouch.skills.dataset import (
     table_from_observations,
     write_table,
 )
+from trusstouch.skills.errors import InputError
 from trusstouch.skills.files import atomic_path, write_text_atomic
 from trusstouch.skills.tactile import SensorLayout
 
@@ -123,7 +124,7 @@ def collect(
 ) -> CollectionResult:
     """Collect (or resume collecting) a dataset; ``workers=0`` runs in this process."""
     if grasps_per_aoa < 1:
-        raise ValueError(f"grasps per AoA must be at least 1, got {grasps_per_aoa}")
+        raise InputError(f"grasps per AoA must be at least 1, got {grasps_per_aoa}")
     settings = settings or SimSettings()
     out = Path(out)
     meta = collection_meta(catalogue, target, gripper, settings, grasps_per_aoa, seed)

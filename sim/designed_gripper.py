@@ -29,6 +29,7 @@ from trusstouch.sim.gripper_description import (
     load_gripper,
     parse_gripper,
 )
+from trusstouch.skills.errors import InputError
 from trusstouch.skills.files import write_text_atomic
 
 SOLID = 0.5
@@ -61,7 +62,7 @@ def designed_gripper(
         depth = depth.mean(axis=1)
     columns = depth[depth > 0]
     if len(columns) == 0:
-        raise ValueError("the design has no material to make a finger of")
+        raise InputError("the design has no material to make a finger of")
     thickness = float(np.median(columns)) * h
     width = fab.thickness_mm if x.ndim == 2 else x.shape[2] * h
     volume_mm3 = float(x.sum()) * h * h * (fab.thickness_mm if x.ndim == 2 else h)

@@ -13,12 +13,13 @@ from typing import Any
 
 import yaml
 
+from trusstouch.skills.errors import InputError
 from trusstouch.skills.files import read_description
 
 SCHEMA = "trusstouch-gripper/1"
 
 
-class GripperDescriptionError(ValueError):
+class GripperDescriptionError(InputError):
     """A gripper description is missing, malformed or physically impossible."""
 
 

@@ -23,6 +23,7 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from trusstouch.sim.arm import PATH_STEP_RAD, Arm, Pose, Vec
+from trusstouch.skills.errors import InputError
 
 log = logging.getLogger(__name__)
 
@@ -89,7 +90,7 @@ class JointPlanner:
         self, arm: Arm, planner: str = DEFAULT_PLANNER, budget: int = CHECK_BUDGET
     ) -> None:
         if planner not in PLANNERS:
-            raise ValueError(f"unknown planner {planner!r}; known: {sorted(PLANNERS)}")
+            raise InputError(f"unknown planner {planner!r}; known: {sorted(PLANNERS)}")
         self.arm, self.planner, self.budget = arm, planner, budget
         self.searches: list[Search] = []
         """Every query that needed a search, in order."""

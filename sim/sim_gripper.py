@@ -14,6 +14,7 @@ import numpy as np
 
 from trusstouch.sim.grasp import GraspWorld
 from trusstouch.skills.catalogue import Member, wrap_aoa
+from trusstouch.skills.errors import InputError
 from trusstouch.skills.gripper_interface import TimedRequest
 
 RELEASE_S = 0.3
@@ -52,7 +53,7 @@ class SimGripper:
         seed: int = 0,
     ) -> None:
         if not members:
-            raise ValueError("the simulated world needs at least one member")
+            raise InputError("the simulated world needs at least one member")
         self.world = world
         self.members = list(members)
         self.clock = clock
@@ -73,7 +74,7 @@ class SimGripper:
     def set_world(self, members: Sequence[SimMember]) -> None:
         """Replace the world's members (the gripper must be open); start at the first."""
         if not members:
-            raise ValueError("the simulated world needs at least one member")
+            raise InputError("the simulated world needs at least one member")
         self.members = list(members)
         self.move_to(0)
 

@@ -23,6 +23,7 @@ import numpy as np
 from trusstouch.sim.tower_graph import REACH_M, member_graph
 from trusstouch.sim.truss import SCHEMA, Tower, TrussMember
 from trusstouch.skills.catalogue import Catalogue
+from trusstouch.skills.errors import InputError
 
 log = logging.getLogger(__name__)
 
@@ -48,7 +49,7 @@ MAX_EXPANSIONS = 3000
 """The walk gives up (no route of N) after backtracking through this many holds."""
 
 
-class TowerGenError(ValueError):
+class TowerGenError(InputError):
     """Parameters from which no tower or route can be generated."""
 
 

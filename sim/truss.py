@@ -20,12 +20,13 @@ from numpy.typing import NDArray
 
 from trusstouch.sim.bodies import member_mesh
 from trusstouch.skills.catalogue import Catalogue, Member, wrap_aoa
+from trusstouch.skills.errors import InputError
 from trusstouch.skills.files import read_description
 
 SCHEMA = "trusstouch-tower/1"
 
 
-class TowerDescriptionError(ValueError):
+class TowerDescriptionError(InputError):
     """A tower description that is missing, malformed or names unknown members."""
 
 
@@ -98,7 +99,7 @@ def _per_level(catalogue: Catalogue, spec: Any, levels: int, kind: str) -> list[
     """One member per level from a name (every level) or a list of ``levels`` names."""
     names = [spec] * levels if isinstance(spec, str) else list(spec)
     if len(names) != levels:
-        raise ValueError(f"{kind}: give one member or a list of {levels}, got {len(names)}")
+        raise InputError(f"{kind}: give one member or a list of {levels}, got {len(names)}")
     return [catalogue.member(str(n)) for n in names]
 
 

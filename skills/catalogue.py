@@ -18,6 +18,7 @@ import numpy as np
 import yaml
 
 from trusstouch.skills import sections
+from trusstouch.skills.errors import InputError
 from trusstouch.skills.files import read_description
 from trusstouch.skills.sections import Section
 
@@ -51,7 +52,7 @@ FAMILIES: dict[str, Family] = {
 }
 
 
-class CatalogueError(ValueError):
+class CatalogueError(InputError):
     """A catalogue file or a lookup in it is invalid; the message names the problem."""
 
 

@@ -25,6 +25,8 @@ from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
 
+from trusstouch.skills.errors import InputError
+
 CLASSIFIERS: dict[str, Callable[[int], Any]] = {
     "k-NN": lambda seed: make_pipeline(StandardScaler(), KNeighborsClassifier(n_neighbors=5)),
     "LDA": lambda seed: LinearDiscriminantAnalysis(),
@@ -41,7 +43,7 @@ def make_classifier(name: str, seed: int = 0) -> Any:
     try:
         return CLASSIFIERS[name](seed)
     except KeyError:
-        raise ValueError(f"unknown classifier {name!r}; known: {list(CLASSIFIERS)}") from None
+        raise InputError(f"unknown classifier {name!r}; known: {list(CLASSIFIERS)}") from None
 
 
 def split_indices(
@@ -54,7 +56,7 @@ def split_indices(
     n_classes = len(np.unique(y))
     n_test = max(int(np.ceil(test_size * len(y))), n_classes)
     if len(y) - n_test < n_classes:
-        raise ValueError(
+        raise InputError(
             f"{len(y)} grasps over {n_classes} classes cannot be split into stratified train "
             "and test parts: collect more grasps per (member, AoA)"
         )

@@ -17,6 +17,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from numpy.typing import NDArray
 
+from trusstouch.skills.errors import InputError
 from trusstouch.skills.files import atomic_path
 from trusstouch.skills.tactile import Observation, SensorLayout
 
@@ -25,7 +26,7 @@ META_KEY = b"trusstouch"
 LABEL_SEPARATOR = "@"
 
 
-class DatasetError(ValueError):
+class DatasetError(InputError):
     """A dataset file is missing, unreadable, or fails validation; the message says where."""
 
 

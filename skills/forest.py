@@ -15,10 +15,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from trusstouch.skills.errors import InputError
+
 ARRAYS = ("left", "right", "feature", "threshold", "value_ptr", "value_class", "value", "roots")
 
 
-class ForestFormatError(ValueError):
+class ForestFormatError(InputError):
     """Arrays that do not describe a valid flattened forest."""
 
 

@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from sklearn.ensemble import RandomForestClassifier
 
 from trusstouch.skills.dataset import LABEL_SEPARATOR, Dataset, DatasetMeta
+from trusstouch.skills.errors import InputError
 from trusstouch.skills.files import atomic_path
 from trusstouch.skills.forest import ARRAYS, FlatForest, ForestFormatError
 from trusstouch.skills.tactile import Observation, SensorLayout
@@ -31,7 +32,7 @@ VARIANCE_FLOOR = 1.0
 """counts^2 (or mm^2): a sensor that never varies within a class still has ADC noise."""
 
 
-class ModelError(ValueError):
+class ModelError(InputError):
     """A model file that is missing, corrupt, or does not fit the data it is given."""
 
 
@@ -198,7 +199,7 @@ def class_stats(
     """Per-class mean and (floored) variance of every input feature."""
     counts = np.bincount(y, minlength=n_classes).astype(np.float64)[:, None]
     if np.any(counts == 0):
-        raise ValueError("every class needs at least one grasp")
+        raise InputError("every class needs at least one grasp")
     mean = np.zeros((n_classes, X.shape[1]))
     np.add.at(mean, y, X)
     mean /= counts
@@ -243,7 +244,7 @@ def train_model(
 ) -> TactileModel:
     """Fit the recogniser's model on every grasp of ``ds`` (labels: member@AoA)."""
     if n_trees < 1:
-        raise ValueError(f"the forest needs at least one tree, got {n_trees}")
+        raise InputError(f"the forest needs at least one tree, got {n_trees}")
     X = ds.features(encoder=use_encoder)
     labels = ds.labels("pair")
     rf = RandomForestClassifier(

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from trusstouch.skills.belief import Belief
 from trusstouch.skills.catalogue import aoa_difference
+from trusstouch.skills.errors import InputError
 from trusstouch.skills.sensor_model import SensorModel
 
 DIVERGENCES = ("symmetric_kl", "bhattacharyya", "fisher")
@@ -89,7 +90,7 @@ def gaussian_divergence(
         return np.asarray(0.25 * d2 / s + 0.5 * np.log(s / (2 * np.sqrt(v1 * v2))))
     if kind == "fisher":
         return np.asarray(d2 / (v1 + v2))
-    raise ValueError(f"divergence must be one of {DIVERGENCES}, got {kind!r}")
+    raise InputError(f"divergence must be one of {DIVERGENCES}, got {kind!r}")
 
 
 @dataclass
@@ -106,11 +107,11 @@ class ThesisPolicy:
 
     def __post_init__(self) -> None:
         if self.divergence not in DIVERGENCES:
-            raise ValueError(f"divergence must be one of {DIVERGENCES}, got {self.divergence!r}")
+            raise InputError(f"divergence must be one of {DIVERGENCES}, got {self.divergence!r}")
         if self.pruning not in PRUNING:
-            raise ValueError(f"pruning must be one of {PRUNING}, got {self.pruning!r}")
+            raise InputError(f"pruning must be one of {PRUNING}, got {self.pruning!r}")
         if not 0.0 < self.tau < 1.0:
-            raise ValueError(f"tau must lie in (0, 1), got {self.tau}")
+            raise InputError(f"tau must lie in (0, 1), got {self.tau}")
 
     def reset(self) -> None:
         self._previous = set()
@@ -267,6 +268,6 @@ def make_policy(name: str, **params: float | str) -> Policy:
         "fixed": FixedPolicy,
     }
     if name not in factories:
-        raise ValueError(f"unknown policy {name!r}; known: {list(factories)}")
+        raise InputError(f"unknown policy {name!r}; known: {list(factories)}")
     policy: Policy = factories[name](**params)
     return policy

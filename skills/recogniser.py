@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 
 from trusstouch.skills.belief import Belief
 from trusstouch.skills.catalogue import wrap_aoa
+from trusstouch.skills.errors import InputError
 from trusstouch.skills.policies import Policy
 from trusstouch.skills.sensor_model import SensorModel
 from trusstouch.skills.tactile import Observation
@@ -74,9 +75,9 @@ class Recogniser:
         seed: int | np.random.SeedSequence = 0,
     ) -> None:
         if not 0.0 < confidence < 1.0:
-            raise ValueError(f"confidence must lie in (0, 1), got {confidence}")
+            raise InputError(f"confidence must lie in (0, 1), got {confidence}")
         if budget < 1:
-            raise ValueError(f"the grasp budget must be at least 1, got {budget}")
+            raise InputError(f"the grasp budget must be at least 1, got {budget}")
         self.sensor = sensor
         self.policy = policy
         self.confidence = confidence
@@ -97,7 +98,7 @@ class Recogniser:
         out = tuple(float(wrap_aoa(s)) for s in shifts)
         bad = [s for s in out if not np.isclose(s / step, round(s / step))]
         if bad:
-            raise ValueError(f"shifts {bad} are not multiples of the {step} deg AoA grid")
+            raise InputError(f"shifts {bad} are not multiples of the {step} deg AoA grid")
         return out
 
     def set_reachable(self, shifts_deg: Sequence[float]) -> None:

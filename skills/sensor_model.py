@@ -10,6 +10,7 @@ from numpy.typing import NDArray
 
 from trusstouch.skills.belief import DEFAULT_ROTATION_KERNEL, Belief
 from trusstouch.skills.catalogue import aoa_difference, aoa_grid
+from trusstouch.skills.errors import InputError
 from trusstouch.skills.model import TactileModel
 
 LIKELIHOODS = ("votes", "confusion", "gaussian")
@@ -56,7 +57,7 @@ class SensorModel:
         cls, model: TactileModel, likelihood: str = "votes", aoa_step_deg: float | None = None
     ) -> SensorModel:
         if likelihood not in LIKELIHOODS:
-            raise ValueError(f"likelihood must be one of {LIKELIHOODS}, got {likelihood!r}")
+            raise InputError(f"likelihood must be one of {LIKELIHOODS}, got {likelihood!r}")
         members = tuple(dict.fromkeys(model.class_member.tolist()))
         step = aoa_step_deg or float(model.training.get("aoa_step_deg", 10.0))
         aoas = aoa_grid(step)

@@ -7,6 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from trusstouch.skills.errors import InputError
+
 ENCODER_NAMES = ("stroke_contact_mm", "stroke_stall_mm", "stroke_final_mm")
 """Actuator encoder readings of a grasp: at first finger contact, at stall, at the end."""
 
@@ -38,7 +40,7 @@ class SensorLayout:
     def from_dict(cls, d: dict[str, object]) -> SensorLayout:
         fsr, enc, adc = d.get("fsr_names"), d.get("encoder_names"), d.get("adc_max")
         if not isinstance(fsr, list) or not isinstance(enc, list) or not isinstance(adc, int):
-            raise ValueError(f"not a sensor layout: {d!r}")
+            raise InputError(f"not a sensor layout: {d!r}")
         return cls(tuple(map(str, fsr)), tuple(map(str, enc)), adc)
 
 

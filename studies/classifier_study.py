@@ -26,6 +26,7 @@ from tqdm import tqdm
 from trusstouch.jobs.cluster import dask_client
 from trusstouch.skills.classifiers import CLASSIFIERS, evaluate, make_classifier, split_indices
 from trusstouch.skills.dataset import Dataset, load_dataset
+from trusstouch.skills.errors import InputError
 from trusstouch.skills.files import write_text_atomic
 
 OOB_TREES = (10, 20, 50, 100, 150, 200)
@@ -178,7 +179,7 @@ def run_classifier_study(
 ) -> dict[str, Any]:
     """Run the study; write ``classifiers.json`` (and return it) in ``out_dir``."""
     if rounds < 1:
-        raise ValueError(f"the study needs at least one round, got {rounds}")
+        raise InputError(f"the study needs at least one round, got {rounds}")
     loaded = [load_dataset(p) for p in datasets]
     datas = [StudyData.of(ds) for ds in loaded]
     tasks = list(_tasks(datas, rounds, seed))

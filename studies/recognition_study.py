@@ -24,6 +24,7 @@ from trusstouch.sim.grasp import SimSettings, cached_world
 from trusstouch.sim.gripper_description import GripperDescription, load_gripper
 from trusstouch.skills.catalogue import Catalogue, load_catalogue, wrap_aoa
 from trusstouch.skills.dataset import Dataset, load_dataset
+from trusstouch.skills.errors import InputError
 from trusstouch.skills.files import write_text_atomic
 from trusstouch.skills.model import TactileModel, train_model
 from trusstouch.skills.policies import make_policy
@@ -202,11 +203,11 @@ def run_recognition_study(
     ds = load_dataset(dataset)
     catalogue = load_catalogue()
     if ds.meta.catalogue["sha256"] != catalogue.sha256:
-        raise ValueError(f"{dataset} was collected with another catalogue than the packaged one")
+        raise InputError(f"{dataset} was collected with another catalogue than the packaged one")
     gripper = load_gripper()
     n_train = round(train_fraction * ds.meta.grasps_per_aoa)
     if not 1 <= n_train < ds.meta.grasps_per_aoa:
-        raise ValueError(
+        raise InputError(
             f"{ds.meta.grasps_per_aoa} grasps per pair cannot be split "
             f"{train_fraction:.0%} / {1 - train_fraction:.0%}"
         )
@@ -214,7 +215,7 @@ def run_recognition_study(
     if closed_loop:
         model.check_compatible(ds.meta)
         if ds.meta.gripper["sha256"] != gripper.sha256:
-            raise ValueError(f"{dataset} was collected with another gripper than gripper #6")
+            raise InputError(f"{dataset} was collected with another gripper than gripper #6")
     replay = Replay.of(model, ds.subset(ds.grasp >= n_train))
     target = catalogue.target_set(ds.meta.target_set)
     starts = [(m.id, a) for m, a in target.pairs()][::stride]
