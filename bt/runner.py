@@ -12,6 +12,7 @@ alone.
 from __future__ import annotations
 
 import json
+import logging
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,6 +27,8 @@ from trusstouch.bt.missions import Mission, build_tree
 from trusstouch.skills.climber_interface import Climber
 from trusstouch.skills.errors import InputError
 from trusstouch.skills.model import TactileModel
+
+log = logging.getLogger(__name__)
 
 TICK_S = 0.05
 
@@ -224,6 +227,7 @@ class MissionRun:
         results = {k: _jsonable(v) for k, v in storage.items() if not k.startswith(NAMESPACE)}
         self.tree.shutdown()
         self._result = RunResult(status, reason, self.ticks, self.clock() - self.start, results)
+        log.info("%s: %s after %d ticks (%s)", self.tree.root.name, status, self.ticks, reason)
         return self._result
 
 

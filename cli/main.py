@@ -321,9 +321,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.mavproxy = rest  # MAVProxy's own options
     elif rest:
         parser.error(f"unrecognized arguments: {' '.join(rest)}")
-    logging.basicConfig(
-        level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s"
-    )
+    logging.basicConfig(format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    logging.getLogger().setLevel(args.log_level.upper())
     try:
         return int(args.func(args))
     except (InputError, FileNotFoundError, IsADirectoryError, NotADirectoryError) as e:

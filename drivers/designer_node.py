@@ -6,6 +6,7 @@ record when it ends (or an error reply: bad request, cancelled, failed)."""
 from __future__ import annotations
 
 import json
+import logging
 import queue
 import threading
 from collections.abc import Callable
@@ -22,6 +23,8 @@ from trusstouch.drivers.node import answer
 from trusstouch.drivers.protocol import ProtocolError, json_object
 from trusstouch.drivers.session import Closeable
 from trusstouch.studies.design_run import DesignRequest, run_design
+
+log = logging.getLogger(__name__)
 
 DESIGNER_OPS = ("design", "cancel", "status")
 Handler = Callable[[dict[str, Any], zenoh.Query], dict[str, Any] | None]
@@ -143,14 +146,17 @@ class DesignerNode(Closeable):
             if record["run"]["cancelled"]:
                 raise _Cancelled
         except _Cancelled:
+            log.info("design %r cancelled", job_id)
             self._publish(job_id, {"state": "cancelled"})
             job.query.reply_err(
                 ProtocolError("cancelled", f"design {job_id!r} cancelled").payload()
             )
         except Exception as e:  # a failed design is answered; the node keeps serving
+            log.exception("design %r failed (answered as an internal error)", job_id)
             self._publish(job_id, {"state": "failed", "message": str(e)})
             job.query.reply_err(ProtocolError("internal", f"{type(e).__name__}: {e}").payload())
         else:
+            log.info("design %r done: %d iterations", job_id, record["run"]["iterations"])
             self._publish(job_id, {"state": "done"})
             job.query.reply(job.query.key_expr, json.dumps({"ok": True, "record": record}))
         finally:

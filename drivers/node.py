@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import abc
 import json
+import logging
 import threading
 from collections.abc import Callable
 from typing import Any
@@ -14,6 +15,8 @@ import zenoh
 from trusstouch.drivers import keys
 from trusstouch.drivers.protocol import OPS, ProtocolError, parse_request
 from trusstouch.drivers.session import Closeable
+
+log = logging.getLogger(__name__)
 
 Parser = Callable[[str, bytes | None], dict[str, Any]]
 Executor = Callable[[str, dict[str, Any]], dict[str, Any]]
@@ -27,9 +30,11 @@ def answer(query: zenoh.Query, carry_out: Callable[[bytes | None], dict[str, Any
     try:
         reply = carry_out(payload)
     except ProtocolError as e:
+        log.info("%s: refused: %s", query.key_expr, e)
         query.reply_err(e.payload())
         return False
     except Exception as e:  # the node keeps serving whatever happens
+        log.exception("%s: internal error (answered as such)", query.key_expr)
         query.reply_err(ProtocolError("internal", f"{type(e).__name__}: {e}").payload())
         return False
     if reply is not None:

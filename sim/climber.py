@@ -12,6 +12,7 @@ a secure grasp.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -38,6 +39,8 @@ from trusstouch.skills.catalogue import wrap_aoa
 from trusstouch.skills.climbing_safety import ClimbState, secure_grasp
 from trusstouch.skills.gripper_interface import TimedRequest
 from trusstouch.skills.tactile import Observation
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -247,7 +250,9 @@ class SimClimber:
         ok = isinstance(plan, MovePlan)
         reason = "" if ok else str(plan)
         name = self.names[index if then is None or kind == "move" else then[0]]
-        self.plans.append(PlanRecord(name, time.perf_counter() - t0, ok, reason, kind))
+        wall = time.perf_counter() - t0
+        self.plans.append(PlanRecord(name, wall, ok, reason, kind))
+        log.info("%s to %s planned in %.2f s: %s", kind, name, wall, reason or "ok")
         return plan
 
     def _reachable_ring(self) -> Ring:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import logging
 import warnings
 import zipfile
 from dataclasses import dataclass
@@ -26,6 +27,8 @@ from trusstouch.skills.errors import InputError
 from trusstouch.skills.files import atomic_path
 from trusstouch.skills.forest import ARRAYS, FlatForest, ForestFormatError
 from trusstouch.skills.tactile import Observation, SensorLayout
+
+log = logging.getLogger(__name__)
 
 FORMAT = "trusstouch-model/1"
 VARIANCE_FLOOR = 1.0
@@ -125,6 +128,7 @@ class TactileModel:
         np.savez_compressed(buf, **payload)
         with atomic_path(path) as tmp:
             tmp.write_bytes(buf.getvalue())
+        log.info("%s: model of %d classes written", path, len(self.classes))
         return Path(path)
 
     @classmethod

@@ -45,6 +45,34 @@ def test_bad_inputs_give_one_clear_line(tmp_path: Path, capsys: pytest.CaptureFi
     assert "unknown target set '9'" in capsys.readouterr().err
 
 
+def test_a_bug_is_not_passed_off_as_bad_input(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Only the project's own input errors are exit 2; any other exception propagates."""
+
+    def broken(*_: object) -> None:
+        raise ValueError("a bug, not bad input")
+
+    monkeypatch.setattr("trusstouch.cli.catalogue_commands.load_catalogue", broken)
+    with pytest.raises(ValueError, match="a bug"):
+        main(["catalogue", "list"])
+    assert "trusstouch: error" not in capsys.readouterr().err
+
+
+def test_log_level_shows_what_the_libraries_log(
+    small: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    out = tmp_path / "m.model"
+    args = ["train", "--dataset", str(small), "--out", str(out), "--trees", "3"]
+    assert main(["--log-level", "info", *args]) == 0
+    assert any(
+        r.name == "trusstouch.skills.model" and "written" in r.getMessage() for r in caplog.records
+    )
+    caplog.clear()
+    assert main(args) == 0  # the default, warning, leaves information out
+    assert not [r for r in caplog.records if r.name.startswith("trusstouch")]
+
+
 @pytest.mark.slow
 def test_demo_end_to_end_on_a_small_set(tmp_path: Path) -> None:
     args = [

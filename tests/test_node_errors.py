@@ -1,0 +1,48 @@
+"""A node's error replies: a refusal is one line; an internal error is one line too, and
+the node logs its traceback (a real zenoh session on loopback)."""
+
+from __future__ import annotations
+
+import json
+import logging
+from typing import Any
+
+import pytest
+from test_zenoh_drivers import _free_port
+
+from trusstouch.drivers.node import answer
+from trusstouch.drivers.protocol import ProtocolError
+from trusstouch.drivers.session import open_session
+
+
+def _broken(payload: bytes | None) -> dict[str, Any]:
+    if payload == b"refuse":
+        raise ProtocolError("bad_value", "refused as asked")
+    return {"ratio": 1 / 0}
+
+
+def _first_error(s: Any, payload: bytes) -> dict[str, Any]:
+    for reply in s.get("test/broken", payload=payload, timeout=5):
+        assert reply.err is not None, "an error reply"
+        return json.loads(reply.err.payload.to_string())  # type: ignore[no-any-return]
+    raise AssertionError("no reply")
+
+
+def test_an_internal_error_is_one_line_and_its_traceback_is_logged(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    with open_session("peer", listen=[endpoint]) as s:
+        q = s.declare_queryable("test/broken", lambda query: answer(query, _broken))
+        with caplog.at_level(logging.INFO, logger="trusstouch.drivers.node"):
+            err = _first_error(s, b"go")
+            refused = _first_error(s, b"refuse")
+        q.undeclare()
+    assert err["code"] == "internal"
+    assert err["message"] == "ZeroDivisionError: division by zero"  # one line, no traceback
+    failed = [r for r in caplog.records if r.levelno == logging.ERROR]
+    assert len(failed) == 1
+    assert failed[0].exc_info is not None
+    assert failed[0].exc_info[0] is ZeroDivisionError
+    assert refused["code"] == "bad_value"
+    assert any("refused as asked" in r.getMessage() for r in caplog.records)
