@@ -5,11 +5,15 @@ load and open the other gripper.
     Climb to <member>  (parallel: succeeds with the steps, fails with the monitor)
     ├── Safety monitor: never both grippers open (checked every tick)
     └── Steps
-        ├── Move the free gripper (or, when there is no way, shift the hold along the
-        │   held member: grasp, hold securely, transfer the load; then move)
-        ├── Recognise beam (the subtree of ``recognise_beam``)
-        ├── Hold securely: secure? or (release, turn to the next approach, grasp) x3
-        ├── Is it the mapped member?
+        ├── Start step
+        ├── Move, shift or detour (the first that succeeds)
+        │   ├── Move the free gripper
+        │   ├── Shift the hold along the held member (grasp, hold securely, move the
+        │   │   load onto it), then move
+        │   └── Detour: climb a route of other members (``bt.route``), then move
+        ├── Recognise the mapped member (the first look, else open and look again)
+        │   └── Recognise beam (``recognise_beam``), Hold securely: secure? or (open,
+        │       next approach, turn, grasp) x3, Is it the mapped member?
         ├── Transfer the load (open the other gripper, refused unless this one is secure)
         └── Record the step
 
