@@ -38,6 +38,7 @@ from trusstouch.sim.truss import Tower, TrussMember, TrussWorld
 from trusstouch.skills.catalogue import wrap_aoa
 from trusstouch.skills.climbing_safety import ClimbState, secure_grasp
 from trusstouch.skills.gripper_interface import TimedRequest
+from trusstouch.skills.seeds import seed_stream
 from trusstouch.skills.tactile import Observation
 
 log = logging.getLogger(__name__)
@@ -303,7 +304,7 @@ class SimClimber:
         if here is None:
             return TimedRequest(self.clock, now, error="the gripper is not at a member")
         tm: TrussMember = self.tower.members[here.member]
-        seed = np.random.SeedSequence([self.seed, here.member, self.grasps])
+        seed = seed_stream(self.seed, "grasp", here.member, self.grasps)
         obs = self._inject(self.world.grasp(tm.member, tm.section_aoa(here.angle_deg), seed))
         silent = self.faults.silent and self.grasps >= self.faults.after_grasps
         self.grasps += 1

@@ -28,6 +28,7 @@ from trusstouch.sim.motion import JointPlanner
 from trusstouch.sim.secure_rates import SecureRates
 from trusstouch.sim.truss import Tower
 from trusstouch.skills.catalogue import aoa_grid, wrap_aoa
+from trusstouch.skills.seeds import derived_seed, seed_stream
 
 log = logging.getLogger(__name__)
 
@@ -203,7 +204,7 @@ class HoldPlanner:
     # Tucked poses.
     def park(self, root: Placement) -> Vec:
         """A pose folding the free gripper clear of the truss (the robot's start)."""
-        tucks = self._tucked(root, np.random.default_rng([self.seed, 1]), 1)
+        tucks = self._tucked(root, np.random.default_rng(seed_stream(self.seed, "park")), 1)
         if not tucks:
             raise RuntimeError("no collision-free pose to park the free gripper at the start")
         return tucks[0]
@@ -214,7 +215,8 @@ class HoldPlanner:
         deep among the members, the way out is often the way in, then round)."""
         key = (root, self.arm.root.position.tobytes())
         if key not in self._tucked_at:
-            rng = np.random.default_rng([self.seed, root.member, round(root.angle_deg) % 360, 2])
+            stream = seed_stream(self.seed, "tucks", root.member, round(root.angle_deg) % 360)
+            rng = np.random.default_rng(stream)
             self._tucked_at = {key: self._tucked(root, rng, TUCKS)}
         return self._tucked_at[key]
 
@@ -330,7 +332,7 @@ class HoldPlanner:
             if wanted is not None and len(candidates) >= wanted:
                 break
             target = self.pose(Placement(index, tt, angle))
-            seed = (self.seed * 7919 + index * 131 + round(angle) + attempt) % 2**31
+            seed = derived_seed(self.seed, "hold ik", index, round(angle) % 360, attempt)
             for q in self.arm.solutions(target, start, near, starts=starts, seed=seed):
                 motion = float(np.abs(q - start).max())
                 clearance = self._clearance(q, near)
@@ -405,7 +407,7 @@ class HoldPlanner:
             if grade == 0 or (fallback is not None and grade <= fallback[0]):
                 continue  # a hold the other gripper cannot leave is a dead end: never
             self._searches_left -= 1
-            seed = (self.seed * 104729 + index * 997 + round(c.angle) + 7 * attempt) % 2**31
+            seed = derived_seed(self.seed, "transfer", index, round(c.angle) % 360, attempt)
             transfer = self.motion.plan(start, approach[-1], free_set, seed, vias=self._tucks(root))
             if transfer.path is None:
                 continue
@@ -493,9 +495,12 @@ class HoldPlanner:
             if back is not None and self.clear(back[-1], root):
                 yield back
         for k, way in enumerate(self._ways(here)[:3]):
-            goals = self.arm.solutions(way[-1], q0, self.allowed(root, None), starts=8, seed=k)
+            ik_seed = derived_seed(self.seed, "back-off ik", free.member, k)
+            goals = self.arm.solutions(
+                way[-1], q0, self.allowed(root, None), starts=8, seed=ik_seed
+            )
             for goal in goals[:2]:
-                seed = (self.seed * 31 + free.member * 7 + k) % 2**31
+                seed = derived_seed(self.seed, "back-off path", free.member, k)
                 result = self.motion.plan(q0, goal, near, seed)
                 if result.path is not None:
                     yield result.path
