@@ -11,6 +11,7 @@ from pathlib import Path
 
 import py_trees
 import pytest
+from PIL import Image
 
 from trusstouch.bt.missions import (
     FAULTS,
@@ -24,6 +25,7 @@ from trusstouch.bt.missions import (
 )
 from trusstouch.cli.main import main
 from trusstouch.cli.mission_commands import load_checked_mission, with_cli_faults
+from trusstouch.reports.tree_figure import outline
 from trusstouch.sim.climber import ClimberFaults
 from trusstouch.sim.truss import load_tower
 from trusstouch.skills.catalogue import Catalogue
@@ -111,6 +113,24 @@ def test_render_dot_png_svg(tmp_path: Path) -> None:
         assert {".dot": b"digraph", ".png": b"\x89PNG", ".svg": b"<?xml"}[suffix] in data[:200]
     assert b"Choose next AoA" in (tmp_path / "row.dot").read_bytes()
     assert main(["mission", "render", src, "--out", str(tmp_path / "row.gif")]) == 2
+
+
+def test_the_tower_missions_drawing_is_legible(tmp_path: Path) -> None:
+    """An outline under 4000 px wide; a subtree repeated from above is one row naming it."""
+    tree = build_tree(load_mission(MISSIONS / "tower_inspection.yaml"))
+    rows = outline(tree)
+    nodes = sum(1 for _ in tree.iterate())
+    assert len(rows) < nodes / 2  # the repeated subtrees are folded
+    first = next(r for r in rows if r.label.startswith("? Recognise the mapped member"))
+    again = [r for r in rows if r.label.startswith("? Recognise the mapped member  (as row ")]
+    assert len(again) == 7  # drawn once, referenced by the seven later steps
+    assert f"(as row {rows.index(first) + 1})" in again[0].label
+    out = tmp_path / "tower.png"
+    assert (
+        main(["mission", "render", str(MISSIONS / "tower_inspection.yaml"), "--out", str(out)]) == 0
+    )
+    with Image.open(out) as im:
+        assert im.size[0] < 4000
 
 
 def test_run_on_the_embedded_simulator_with_a_log(small: Path, tmp_path: Path) -> None:
