@@ -34,7 +34,7 @@ class RecogniseBeamLeaf(py_trees.behaviour.Behaviour):
         self.bb.register_key("failure", access=Access.WRITE)
 
     def fail(self, reason: str) -> Status:
-        self.logger.info(f"failed: {reason}")
+        self.logger.debug(f"failed: {reason}")
         self.feedback_message = reason
         self.bb.failure = reason
         return Status.FAILURE

@@ -16,6 +16,8 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+import py_trees
+
 from trusstouch.skills.errors import InputError
 
 
@@ -323,6 +325,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"unrecognized arguments: {' '.join(rest)}")
     logging.basicConfig(format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     logging.getLogger().setLevel(args.log_level.upper())
+    if args.log_level == "debug":  # the behaviours' own logger: their failures, each tick
+        py_trees.logging.level = py_trees.logging.Level.DEBUG
     try:
         return int(args.func(args))
     except (InputError, FileNotFoundError, IsADirectoryError, NotADirectoryError) as e:
