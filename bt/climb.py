@@ -40,10 +40,19 @@ from trusstouch.bt.behaviours import (
     Release,
     Rotate,
 )
+from trusstouch.bt.params import (
+    Budget,
+    Confidence,
+    Fraction,
+    MemberName,
+    Seconds,
+    Seed,
+    Tolerance,
+    checked,
+)
 from trusstouch.bt.recognise_beam import create_recognise_beam_subtree
 from trusstouch.skills.climber_interface import Climber
 from trusstouch.skills.climbing_safety import secure_grasp
-from trusstouch.skills.errors import InputError
 from trusstouch.skills.gripper_interface import Gripper, Request
 from trusstouch.skills.model import TactileModel
 
@@ -355,19 +364,20 @@ def recognition_params(
     }
 
 
+@checked
 def create_climb_to_member(
     name: str = "Climb to member",
-    member: str = "",
-    at: float = 0.5,
-    tolerance: float = 0.25,
+    member: MemberName = "",
+    at: Fraction = 0.5,
+    tolerance: Tolerance = 0.25,
     then: str | None = None,
-    then_at: float = 0.5,
+    then_at: Fraction = 0.5,
     expect: str | None = None,
     policy: str = "info_gain",
-    confidence: float = 0.99,
-    budget: int = 8,
-    timeout_s: float = 30.0,
-    seed: int = 0,
+    confidence: Confidence = 0.99,
+    budget: Budget = 8,
+    timeout_s: Seconds = 30.0,
+    seed: Seed = 0,
     detour: bool = True,
 ) -> py_trees.behaviour.Behaviour:
     """Climb to ``member`` at ``at`` along it (0..1), or as near as the robot finds a good
@@ -379,11 +389,7 @@ def create_climb_to_member(
     robot opens and looks again, to ``LOOK_AGAIN_CONFIDENCE``. With ``detour``, a step with
     no way to the member (even after shifting the hold) climbs a route of other members,
     each recognised and checked like this one, to where there is a way."""
-    if not member:
-        raise InputError("climb_to_member needs a member to climb to")
     recognition = recognition_params(policy, confidence, budget, timeout_s, seed)
-    if not 0.0 <= at <= 1.0 or not 0.0 < tolerance <= 0.5:
-        raise InputError(f"climb_to_member: at {at} must be in [0, 1], tolerance in (0, 0.5]")
     looks = [
         py_trees.composites.Sequence(
             title,

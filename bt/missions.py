@@ -37,6 +37,7 @@ import yaml
 from py_trees.common import Access, Status
 
 from trusstouch.bt.behaviours import NAMESPACE
+from trusstouch.bt.params import param_problems
 from trusstouch.skills.errors import InputError
 
 SCHEMA = "trusstouch-mission/1"
@@ -257,6 +258,7 @@ class _Validator:
         accepted = set(inspect.signature(factory).parameters) - {"name"}
         if "params" in fields:
             params = self.mapping(fields["params"][1], f"{key}.params")
+            values: dict[str, Any] = {}
             for name, (pk, pv) in (params or {}).items():
                 if name not in accepted:
                     self.err(
@@ -264,10 +266,15 @@ class _Validator:
                     )
                 elif not isinstance(pv, yaml.ScalarNode):
                     self.err(pv, f"{key}.params.{name}", "must be a single value")
-                elif name == "at":
-                    self.number(pv, f"{key}.params.at", (0.0, 1.0))
-                elif name == "tolerance":
-                    self.number(pv, f"{key}.params.tolerance", (0.0, 0.5), open_low=True)
+                else:
+                    values[name] = _scalar(pv)
+            # The values the skill's own parameter model refuses, each at its line.
+            found = [
+                ((params or {}).get(name, (fields["params"][1],) * 2)[1], name, msg)
+                for name, msg in param_problems(inspect.unwrap(factory), values)
+            ]
+            for at, name, msg in sorted(found, key=lambda f: f[0].start_mark.line):
+                self.err(at, f"{key}.params.{name}", msg)
         target = ROUTE_SKILLS.get(str(v.value))
         given = fields.get("params", (None, None))[1]
         if target is not None and not (

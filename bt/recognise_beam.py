@@ -17,16 +17,18 @@ from trusstouch.bt.behaviours import (
     StartRecognition,
     UntilConfident,
 )
+from trusstouch.bt.params import Budget, Confidence, Seconds, Seed, checked
 
 
+@checked
 def create_recognise_beam_subtree(
     name: str = "Recognise beam",
     model_path: str | None = None,
     policy: str = "info_gain",
-    confidence: float = 0.99,
-    budget: int = 8,
-    timeout_s: float = 5.0,
-    seed: int = 0,
+    confidence: Confidence = 0.99,
+    budget: Budget = 8,
+    timeout_s: Seconds = 5.0,
+    seed: Seed = 0,
 ) -> py_trees.behaviour.Behaviour:
     """Recognise the member in the gripper. On SUCCESS ``/recognise_beam/`` holds ``member``,
     ``aoa_deg``, ``confidence``, ``grasps`` and ``history`` and the gripper holds the member;

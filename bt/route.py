@@ -27,8 +27,18 @@ from py_trees.common import Access, Status
 
 from trusstouch.bt.behaviours import NAMESPACE, Release
 from trusstouch.bt.climb import CLIMB, climber_of, create_climb_to_member, recognition_params
+from trusstouch.bt.params import (
+    Budget,
+    Confidence,
+    Count,
+    Fraction,
+    MemberName,
+    Seconds,
+    Seed,
+    Tolerance,
+    checked,
+)
 from trusstouch.skills.climber_interface import Climber
-from trusstouch.skills.errors import InputError
 
 log = logging.getLogger(__name__)
 
@@ -193,26 +203,21 @@ class ClimbRoute(py_trees.decorators.Decorator):
         return Status.RUNNING
 
 
+@checked
 def create_climb_route(
     name: str = "Climb route",
-    goal: str = "",
-    at: float | None = None,
-    tolerance: float = 0.25,
-    replans: int = 4,
+    goal: MemberName = "",
+    at: Fraction | None = None,
+    tolerance: Tolerance = 0.25,
+    replans: Count = 4,
     policy: str = "info_gain",
-    confidence: float = 0.99,
-    budget: int = 8,
-    timeout_s: float = 30.0,
-    seed: int = 0,
+    confidence: Confidence = 0.99,
+    budget: Budget = 8,
+    timeout_s: Seconds = 30.0,
+    seed: Seed = 0,
 ) -> py_trees.behaviour.Behaviour:
     """Climb to ``goal`` (at ``at`` along it, default the route's choice) by a route the
     robot plans; every member on the way is climbed as by ``climb_to_member`` with the
     given recognition parameters."""
-    if not goal:
-        raise InputError("climb_route needs a goal member")
-    if at is not None and not 0.0 <= at <= 1.0:
-        raise InputError(f"climb_route: at {at} must be in [0, 1]")
-    if not 0.0 < tolerance <= 0.5 or replans < 0:
-        raise InputError("climb_route: tolerance must be in (0, 0.5] and replans >= 0")
     step = recognition_params(policy, confidence, budget, timeout_s, seed)
     return ClimbRoute(name, goal, at, tolerance, replans, step)

@@ -8,6 +8,7 @@ import py_trees
 from py_trees.common import Status
 
 from trusstouch.bt.behaviours import NAMESPACE, Release
+from trusstouch.bt.params import Count, Seconds, checked
 
 
 class MoveToMember(py_trees.behaviour.Behaviour):
@@ -41,9 +42,11 @@ class MoveToMember(py_trees.behaviour.Behaviour):
         return Status.SUCCESS
 
 
-def create_move_to_member(name: str = "Move to member", index: int = 0) -> MoveToMember:
+@checked
+def create_move_to_member(name: str = "Move to member", index: Count = 0) -> MoveToMember:
     return MoveToMember(name, index)
 
 
-def create_release(name: str = "Release", timeout_s: float = 5.0) -> Release:
+@checked
+def create_release(name: str = "Release", timeout_s: Seconds = 5.0) -> Release:
     return Release(name, timeout_s=timeout_s, namespace=NAMESPACE)

@@ -235,8 +235,27 @@ SMALL_TOWER = str(DATA / "small_tower.yaml")
         ((SMALL_TOWER, "none.yaml"), ":4: world.tower: cannot read tower"),
         ((SMALL_TOWER, str(DATA / "small_tower_mission.yaml")), ":4: world.tower: "),
         (("at: 0.15", "at: 1.5"), ":5: world.start.at: must be a number in [0, 1]"),
-        (("at: 0.8", "at: -0.1"), ":12: tree.sequence.children[1].params.at: must be a number"),
-        (("at: 0.8", "at: far"), ":12: tree.sequence.children[1].params.at: must be a number"),
+        (
+            ("at: 0.8", "at: -0.1"),
+            ":12: tree.sequence.children[1].params.at: Input should be greater than or equal to 0",
+        ),
+        (
+            ("at: 0.8", "at: far"),
+            ":12: tree.sequence.children[1].params.at: Input should be a valid number",
+        ),
+        (
+            ("at: 0.8", "at: 0.8, confidence: .nan"),
+            ":12: tree.sequence.children[1].params.confidence: Input should be a finite number",
+        ),
+        (
+            ("at: 0.8", "at: 0.8, budget: -1"),
+            ":12: tree.sequence.children[1].params.budget: Input should be greater than or equal"
+            " to 1",
+        ),
+        (
+            ("at: 0.8", "at: 0.8, detour: maybe"),
+            ":12: tree.sequence.children[1].params.detour: Input should be a valid boolean",
+        ),
         (
             ("{member: d0.0a, at: 0.8}", "{at: 0.8}"),
             ":12: tree.sequence.children[1].params.member: required",
@@ -309,15 +328,8 @@ def test_faults_in_the_mission_file_and_on_the_command_line(tmp_path: Path) -> N
         assert kind in (hints[name], *typing.get_args(hints[name]))
 
 
-def _climb_route(
-    name: str, goal: str = "", at: float = 0.5, tolerance: float = 0.25
-) -> py_trees.behaviour.Behaviour:
-    """The signature of the climb_route skill, for the validator (it reads only that)."""
-    return py_trees.behaviours.Success(name)
-
-
 def test_climb_route_goals_and_tolerances_are_checked(tmp_path: Path, catalogue: Catalogue) -> None:
-    skills = {**registered_skills(), "climb_route": _climb_route, "look_at": _look_at}
+    skills = {**registered_skills(), "look_at": _look_at}
     text = TOWER_MISSION.format(tower=SMALL_TOWER) + (
         "      - {skill: climb_route, params: {goal: h2.1, at: 0.4, tolerance: 0.5}}\n"
         "      - {skill: look_at, params: {goal: anywhere}}\n"
@@ -352,3 +364,16 @@ def test_climb_route_goals_and_tolerances_are_checked(tmp_path: Path, catalogue:
 def _look_at(name: str, goal: str = "") -> py_trees.behaviour.Behaviour:
     """A skill with a ``goal`` that is not a member: not checked against the tower."""
     return py_trees.behaviours.Success(name)
+
+
+def test_a_skill_built_in_code_refuses_what_its_parameters_exclude() -> None:
+    from trusstouch.bt.route import create_climb_route
+    from trusstouch.skills.errors import InputError
+
+    assert create_climb_route(goal="h1.0", tolerance=0.5).name == "Climb route"
+    with pytest.raises(InputError, match=r"tolerance: Input should be less than or equal to 0.5"):
+        create_climb_route(goal="h1.0", tolerance=0.9)
+    with pytest.raises(InputError, match=r"goal: String should have at least 1 character"):
+        create_climb_route()
+    with pytest.raises(InputError, match=r"confidence: Input should be a finite number"):
+        create_climb_route(goal="h1.0", confidence=float("nan"))
