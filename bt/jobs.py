@@ -4,12 +4,12 @@ on command: a recognition, a mission, a gripper action."""
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
 
 import py_trees
 from py_trees.common import Status
 
 from trusstouch.bt.behaviours import NAMESPACE
+from trusstouch.bt.blackboard import read, reader, reset
 from trusstouch.bt.climb import CLIMB
 from trusstouch.bt.missions import Mission
 from trusstouch.bt.recognise_beam import create_recognise_beam_subtree
@@ -36,10 +36,12 @@ class RecogniseJob:
         after_tick: Tick = lambda: None,
         budget: int = 8,
     ) -> None:
-        py_trees.blackboard.Blackboard.clear()
         self.budget = budget
         self.after_tick = after_tick
         self.root = create_recognise_beam_subtree(budget=budget)
+        reset(self.root)
+        fields = ("recogniser", "member", "aoa_deg", "confidence", "grasps", "failure")
+        self.reader = reader("Recognise job", (f"{NAMESPACE}/{f}" for f in fields))
         self.tree = py_trees.trees.BehaviourTree(self.root)
         self.tree.setup(gripper=gripper, clock=clock, model=model)
         self.progress = 0
@@ -51,21 +53,21 @@ class RecogniseJob:
             return self._result
         self.tree.tick()
         self.after_tick()
-        store: dict[str, Any] = py_trees.blackboard.Blackboard.storage
-        rec = store.get(f"{NAMESPACE}/recogniser")
+        rec = read(self.reader, f"{NAMESPACE}/recogniser")
         grasps = rec.grasps if rec is not None else 0
         self.progress = min(99, round(100 * grasps / self.budget))
         if self.root.status is Status.SUCCESS:
+            bb = self.reader
             found = Recognition(
-                str(store[f"{NAMESPACE}/member"]),
-                float(store[f"{NAMESPACE}/aoa_deg"]),
-                float(store[f"{NAMESPACE}/confidence"]),
-                int(store[f"{NAMESPACE}/grasps"]),
+                str(bb.get(f"{NAMESPACE}/member")),
+                float(bb.get(f"{NAMESPACE}/aoa_deg")),
+                float(bb.get(f"{NAMESPACE}/confidence")),
+                int(bb.get(f"{NAMESPACE}/grasps")),
             )
             self._found.append(found)
             self._finish(JobResult(True, found.text()))
         elif self.root.status is Status.FAILURE:
-            failure = store.get(f"{NAMESPACE}/failure", "recognition failed")
+            failure = read(self.reader, f"{NAMESPACE}/failure", "recognition failed")
             self._finish(JobResult(False, str(failure)))
         return self._result
 
@@ -99,6 +101,7 @@ class MissionJob:
     ) -> None:
         drivers = {"climber": climber, "gripper": FreeGripper(climber)}
         self.run = MissionRun(mission, model, drivers, clock, max_s=max_s)
+        self.reader = reader("Mission job", [f"{CLIMB}/steps"])
         self.after_tick = after_tick
         self.paused = False
         self.progress = 0
@@ -115,7 +118,7 @@ class MissionJob:
         return JobResult(result.status == "SUCCESS", result.reason)
 
     def recognitions(self) -> list[Recognition]:
-        steps = py_trees.blackboard.Blackboard.storage.get(f"{CLIMB}/steps") or []
+        steps = read(self.reader, f"{CLIMB}/steps") or []
         new = [
             Recognition(
                 str(s["recognised"]),

@@ -182,9 +182,8 @@ class ClimbRoute(py_trees.decorators.Decorator):
                 self._publish()
                 return Status.SUCCESS
             return self._next()
-        storage = py_trees.blackboard.Blackboard.storage
-        climbing = storage.get(f"{CLIMB}/failure")
-        reason = str(climbing or storage.get(f"{NAMESPACE}/failure") or "failed")
+        climbing = self.bb.failure
+        reason = str(climbing or self.recognition.failure or "failed")
         self.failed.append({"from": self.here or "", "member": member, "reason": reason})
         self.tries[member] = self.tries.get(member, 0) + 1
         if reason.startswith(SAFETY) or len(self.failed) > self.replans:

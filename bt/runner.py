@@ -22,6 +22,7 @@ import py_trees
 from py_trees.common import Status
 
 from trusstouch.bt.behaviours import NAMESPACE
+from trusstouch.bt.blackboard import owned, read, reader, reset
 from trusstouch.bt.climb import CLIMB
 from trusstouch.bt.missions import Mission, build_tree
 from trusstouch.skills.climber_interface import Climber
@@ -31,6 +32,8 @@ from trusstouch.skills.model import TactileModel
 log = logging.getLogger(__name__)
 
 TICK_S = 0.05
+FAILURES = (f"{CLIMB}/failure", f"{NAMESPACE}/failure")
+"""Where a mission's failure is said: the climbing's, else the recognition's."""
 
 
 @dataclass(frozen=True)
@@ -140,10 +143,11 @@ class MissionRun:
         sinks: Sequence[Sink] = (),
         max_s: float = 600.0,
     ) -> None:
-        py_trees.blackboard.Blackboard.clear()
         self.clock, self.sinks, self.max_s = clock, sinks, max_s
         self.start = clock()
         self.root = build_tree(mission)
+        reset(self.root)
+        self.reader = reader("Mission run", FAILURES)
         self.tree = py_trees.trees.BehaviourTree(self.root)
         self.tree.setup(clock=clock, model=model, **drivers)
         self.ticks = 0
@@ -173,8 +177,7 @@ class MissionRun:
         if self.root.status is Status.SUCCESS:
             return self._finish("SUCCESS", "mission complete")
         if self.root.status is Status.FAILURE:
-            storage = py_trees.blackboard.Blackboard.storage
-            failure = storage.get(f"{CLIMB}/failure") or storage.get(f"{NAMESPACE}/failure")
+            failure = next(filter(None, (read(self.reader, k) for k in FAILURES)), None)
             return self._finish("FAILURE", str(failure or self.root.feedback_message))
         return None
 
@@ -224,7 +227,9 @@ class MissionRun:
     def _finish(self, status: str, reason: str) -> RunResult:
         self._log()  # what stopping the tree changed (an abort, running out of time)
         storage = py_trees.blackboard.Blackboard.storage
-        results = {k: _jsonable(v) for k, v in storage.items() if not k.startswith(NAMESPACE)}
+        results = {
+            k: _jsonable(storage[k]) for k in owned(self.root) if not k.startswith(NAMESPACE)
+        }
         self.tree.shutdown()
         self._result = RunResult(status, reason, self.ticks, self.clock() - self.start, results)
         log.info("%s: %s after %d ticks (%s)", self.tree.root.name, status, self.ticks, reason)
