@@ -269,8 +269,9 @@ class _Validator:
                 else:
                     values[name] = _scalar(pv)
             # The values the skill's own parameter model refuses, each at its line.
+            named = params or {}
             found = [
-                ((params or {}).get(name, (fields["params"][1],) * 2)[1], name, msg)
+                (named[name][1] if name in named else fields["params"][1], name, msg)
                 for name, msg in param_problems(inspect.unwrap(factory), values)
             ]
             for at, name, msg in sorted(found, key=lambda f: f[0].start_mark.line):

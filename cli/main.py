@@ -16,8 +16,6 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-import py_trees
-
 from trusstouch.skills.errors import InputError
 
 
@@ -326,6 +324,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     logging.getLogger().setLevel(args.log_level.upper())
     if args.log_level == "debug":  # the behaviours' own logger: their failures, each tick
+        import py_trees
+
         py_trees.logging.level = py_trees.logging.Level.DEBUG
     try:
         return int(args.func(args))
