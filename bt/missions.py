@@ -30,31 +30,45 @@ from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 
 import py_trees
+import pydantic
 import yaml
 from py_trees.common import Access, Status
+from pydantic import (
+    AfterValidator,
+    Discriminator,
+    Field,
+    StrictBool,
+    StrictInt,
+    Tag,
+    ValidationInfo,
+    field_validator,
+)
 
 from trusstouch.bt.behaviours import NAMESPACE
+from trusstouch.bt.blackboard import scoped
 from trusstouch.bt.params import param_problems
 from trusstouch.skills.errors import InputError
+from trusstouch.skills.schema import (
+    Document,
+    Loc,
+    SchemaError,
+    Strict,
+    load_yaml,
+    message,
+    validate,
+)
 
-SCHEMA = "trusstouch-mission/1"
 GROUP = "trusstouch.skills"
 COMPOSITES = ("sequence", "selector")
 ROUTE_SKILLS = {"climb_to_member": "member", "climb_route": "goal"}
 """The skills that take the robot to a member, and the parameter naming it."""
-FAULTS: dict[str, type] = {"dead_fsr": int, "slip": bool, "silent": bool, "after_grasps": int}
-"""``world.faults``: the fields of ``sim.climber.ClimberFaults`` and their types."""
 
 
-class MissionError(InputError):
+class MissionError(SchemaError):
     """A mission file that does not validate; ``problems`` holds one line per problem."""
-
-    def __init__(self, problems: list[str]) -> None:
-        super().__init__("\n".join(problems))
-        self.problems = problems
 
 
 def registered_skills() -> dict[str, Callable[..., py_trees.behaviour.Behaviour]]:
@@ -62,20 +76,140 @@ def registered_skills() -> dict[str, Callable[..., py_trees.behaviour.Behaviour]
     return {ep.name: ep.load() for ep in entry_points(group=GROUP)}
 
 
-@dataclass(frozen=True)
-class WorldMember:
-    member: str
-    aoa_deg: float
+NonNegative = Annotated[StrictInt, Field(ge=0)]
+Number = Annotated[float, Field(strict=True)]
 
 
-@dataclass(frozen=True)
-class ClimbStart:
+class Faults(Strict):
+    """``world.faults``: faults injected into the simulated robot's grasps (the fields of
+    ``sim.climber.ClimberFaults``)."""
+
+    dead_fsr: NonNegative | None = None
+    slip: StrictBool = False
+    silent: StrictBool = False
+    after_grasps: NonNegative = 0
+
+
+class WorldMember(Strict):
+    member: Annotated[str, Field(strict=True, min_length=1)]
+    aoa_deg: Number
+
+
+class ClimbStart(Strict):
     """Where the climbing robot starts: held at ``at`` along ``member``, approached at frame
     angle ``angle_deg``."""
 
-    member: str
-    at: float
-    angle_deg: float
+    member: Annotated[str, Field(strict=True, min_length=1)]
+    at: Annotated[float, Field(strict=True, ge=0.0, le=1.0)]
+    angle_deg: Number
+
+
+class RowWorld(Strict):
+    """The embedded simulator's members in order, each at its starting AoA."""
+
+    members: list[WorldMember]
+    faults: Any = None
+
+    @field_validator("faults")
+    @classmethod
+    def _no_faults(cls, value: Any) -> None:
+        raise ValueError("faults are for a tower's robot")
+
+
+class TowerWorld(Strict):
+    """A tower to climb (a description file relative to the mission, or "default")."""
+
+    tower: Annotated[str, Field(strict=True, min_length=1)]
+    start: ClimbStart
+    faults: Faults = Faults()
+
+
+def _world_kind(value: Any) -> str | None:
+    if not isinstance(value, dict) or ("members" in value) == ("tower" in value):
+        return None
+    return "<row>" if "members" in value else "<tower>"
+
+
+World = Annotated[
+    Annotated[RowWorld, Tag("<row>")] | Annotated[TowerWorld, Tag("<tower>")],
+    Discriminator(
+        _world_kind,
+        custom_error_type="world_kind",
+        custom_error_message="give either members (a row) or a tower and a start",
+    ),
+]
+
+
+def _single_value(value: Any) -> Any:
+    if isinstance(value, dict | list):
+        raise ValueError("must be a single value")
+    return value
+
+
+def _absolute(key: str) -> str:
+    if not key.startswith("/"):
+        raise ValueError("the target must be an absolute key (/...)")
+    return key
+
+
+class Composite(Strict):
+    name: str | None = None
+    memory: StrictBool
+    """Required, as in py_trees 2."""
+    children: list[TreeNode] = Field(min_length=1)
+
+
+class SequenceNode(Strict):
+    sequence: Composite
+
+
+class SelectorNode(Strict):
+    selector: Composite
+
+
+class SkillNode(Strict):
+    """A registered skill; ``remap`` copies its results to the mission's own keys."""
+
+    skill: str
+    name: str | None = None
+    params: dict[str, Annotated[Any, AfterValidator(_single_value)]] = Field(default_factory=dict)
+    remap: dict[str, Annotated[str, AfterValidator(_absolute)]] = Field(default_factory=dict)
+
+    @field_validator("skill")
+    @classmethod
+    def _registered(cls, skill: str, info: ValidationInfo) -> str:
+        skills = (info.context or {}).get("skills")
+        if skills is not None and skill not in skills:
+            raise ValueError(f"unknown skill {skill!r}; registered: {sorted(skills)}")
+        return skill
+
+
+def _node_kind(value: Any) -> str | None:
+    kinds = [k for k in (*COMPOSITES, "skill") if isinstance(value, dict) and k in value]
+    return f"<{kinds[0]}>" if len(kinds) == 1 else None
+
+
+TreeNode = Annotated[
+    Annotated[SequenceNode, Tag("<sequence>")]
+    | Annotated[SelectorNode, Tag("<selector>")]
+    | Annotated[SkillNode, Tag("<skill>")],
+    Discriminator(
+        _node_kind,
+        custom_error_type="tree_node",
+        custom_error_message=f"a node is exactly one of {[*COMPOSITES, 'skill']}",
+    ),
+]
+Composite.model_rebuild()
+
+
+class MissionFile(Strict):
+    """A mission file as written."""
+
+    schema_: Literal["trusstouch-mission/1"] = Field(alias="schema")
+    mission: Annotated[str, Field(strict=True, min_length=1)]
+    description: str = ""
+    world: World | None = None
+    tree: TreeNode
 
 
 @dataclass(frozen=True)
@@ -84,21 +218,21 @@ class Mission:
     description: str
     world: tuple[WorldMember, ...]
     tree: dict[str, Any]
-    source: str
+    document: Document
+    """The file: its source, and the line of every key path."""
     tower: str | None = None
     """A tower description file (relative to the mission file), or "default"."""
     start: ClimbStart | None = None
     faults: dict[str, int | bool] = field(default_factory=dict)
-    """Faults to inject into the simulated robot's grasps (:data:`FAULTS`)."""
-    lines: dict[str, int] = field(default_factory=dict)
-    """The file's line of every key path (``world.start.member``, ``tree.sequence...``)."""
+    """Faults to inject into the simulated robot's grasps (:class:`Faults`)."""
 
-    def problem(self, key: str, msg: str) -> str:
-        """A ``FILE:LINE: key: message`` line, at ``key``'s line (or its nearest parent's)."""
-        path = key
-        while path not in self.lines and "." in path:
-            path = path.rsplit(".", 1)[0]
-        return f"{self.source}:{self.lines.get(path, 1)}: {key}: {msg}"
+    @property
+    def source(self) -> str:
+        return self.document.source
+
+    def problem(self, loc: Loc, msg: str) -> str:
+        """A ``FILE:LINE: key: message`` line, at ``loc``'s line (or its nearest parent's)."""
+        return self.document.problem(loc, msg)
 
     def tower_path(self) -> Path | None:
         """The tower description file; None for the packaged one."""
@@ -111,292 +245,73 @@ class Mission:
 class RouteTarget:
     """A member the mission names for the robot to reach; ``key`` is its path in the file."""
 
-    key: str
+    key: Loc
     skill: str
     member: str
     at: float | None
-
-
-def fault_problem(name: str, value: object) -> str | None:
-    """Why ``value`` is not a valid ``name`` fault, or None."""
-    kind = FAULTS.get(name)
-    if kind is None:
-        return f"unknown fault; expected one of {sorted(FAULTS)}"
-    if kind is bool and not isinstance(value, bool):
-        return "must be true or false"
-    if kind is int and (isinstance(value, bool) or not isinstance(value, int) or value < 0):
-        return "must be an integer >= 0"
-    return None
 
 
 def parse_fault(text: str) -> tuple[str, int | bool]:
     """A ``--fault`` option: ``name=value`` (``slip`` alone means ``slip=true``).
 
     Raises:
-        ValueError: naming the option and the problem.
+        InputError: naming the option and the problem.
     """
     name, sep, raw = text.partition("=")
-    value: Any = yaml.safe_load(raw) if sep else (True if FAULTS.get(name) is bool else None)
-    problem = fault_problem(name, value)
-    if problem is not None:
-        raise InputError(f"--fault {text}: {name}: {problem}")
+    fields = Faults.model_fields
+    if name not in fields:
+        raise InputError(f"--fault {text}: {name}: unknown fault; expected one of {sorted(fields)}")
+    value: Any = yaml.safe_load(raw) if sep else (True if fields[name].annotation is bool else None)
+    try:
+        Faults.model_validate({name: value})
+    except pydantic.ValidationError as e:
+        raise InputError(f"--fault {text}: {name}: {message(e.errors()[0], Faults)}") from None
     return name, value
 
 
-def _scalar(node: yaml.Node) -> Any:
-    """The value ``yaml.safe_load`` gives a scalar node."""
-    return yaml.safe_load(yaml.serialize(node))
-
-
-def _lines(node: yaml.Node, key: str, out: dict[str, int]) -> dict[str, int]:
-    """Every key path under ``node`` -> its line (1-based)."""
-    if isinstance(node, yaml.MappingNode):
-        for k, v in node.value:
-            path = f"{key}.{k.value}" if key else str(k.value)
-            out[path] = k.start_mark.line + 1
-            _lines(v, path, out)
-    elif isinstance(node, yaml.SequenceNode):
-        for i, item in enumerate(node.value):
-            out[f"{key}[{i}]"] = item.start_mark.line + 1
-            _lines(item, f"{key}[{i}]", out)
+def _skill_problems(
+    node: Any, loc: Loc, skills: dict[str, Callable[..., Any]]
+) -> list[tuple[Loc, str]]:
+    """What the skills' own parameter models refuse, and route skills without a target,
+    each at its line (the file's structure has been validated)."""
+    if isinstance(node, SequenceNode | SelectorNode):
+        kind = "sequence" if isinstance(node, SequenceNode) else "selector"
+        body = node.sequence if isinstance(node, SequenceNode) else node.selector
+        return [
+            p
+            for i, child in enumerate(body.children)
+            for p in _skill_problems(child, (*loc, kind, "children", i), skills)
+        ]
+    assert isinstance(node, SkillNode)
+    factory = inspect.unwrap(skills[node.skill])
+    out = [((*loc, "params", name), msg) for name, msg in param_problems(factory, node.params)]
+    target = ROUTE_SKILLS.get(node.skill)
+    if target is not None and target not in node.params:
+        out.append(((*loc, "params", target), "required: the member to reach"))
     return out
-
-
-class _Validator:
-    def __init__(self, source: str, skills: dict[str, Callable[..., Any]]) -> None:
-        self.source = source
-        self.skills = skills
-        self.problems: list[str] = []
-
-    def err(self, node: yaml.Node, key: str, msg: str) -> None:
-        self.problems.append(f"{self.source}:{node.start_mark.line + 1}: {key}: {msg}")
-
-    @staticmethod
-    def items(node: yaml.MappingNode) -> dict[str, tuple[yaml.Node, yaml.Node]]:
-        return {str(k.value): (k, v) for k, v in node.value}
-
-    def mapping(self, node: yaml.Node, key: str) -> dict[str, tuple[yaml.Node, yaml.Node]] | None:
-        if not isinstance(node, yaml.MappingNode):
-            self.err(node, key, "expected a mapping")
-            return None
-        return self.items(node)
-
-    def number(
-        self,
-        node: yaml.Node,
-        key: str,
-        bounds: tuple[float, float] | None = None,
-        open_low: bool = False,
-    ) -> None:
-        """A number, within ``bounds`` ([low, high], or (low, high] when ``open_low``)."""
-        v = _scalar(node) if isinstance(node, yaml.ScalarNode) else None
-        if isinstance(v, bool) or not isinstance(v, int | float):
-            ok = False
-        elif bounds is None:
-            ok = True
-        else:
-            low, high = bounds
-            ok = (low < v if open_low else low <= v) and v <= high
-        if not ok:
-            within = (
-                ""
-                if bounds is None
-                else f" in {'(' if open_low else '['}{bounds[0]:g}, {bounds[1]:g}]"
-            )
-            self.err(node, key, f"must be a number{within}")
-
-    def unknown(
-        self, fields: dict[str, tuple[yaml.Node, yaml.Node]], allowed: set[str], key: str
-    ) -> None:
-        for name, (k, _) in fields.items():
-            if name not in allowed:
-                self.err(k, f"{key}.{name}", f"unknown key; expected one of {sorted(allowed)}")
-
-    def tree(self, node: yaml.Node, key: str) -> None:
-        fields = self.mapping(node, key)
-        if fields is None:
-            return
-        kinds = [k for k in (*COMPOSITES, "skill") if k in fields]
-        if len(kinds) != 1:
-            self.err(node, key, f"a node is exactly one of {[*COMPOSITES, 'skill']}")
-            return
-        kind = kinds[0]
-        if kind == "skill":
-            self.skill(node, fields, key)
-            return
-        self.unknown(fields, {kind}, key)
-        body = self.mapping(fields[kind][1], f"{key}.{kind}")
-        if body is None:
-            return
-        self.unknown(body, {"name", "memory", "children"}, f"{key}.{kind}")
-        if "memory" not in body:
-            self.err(fields[kind][0], f"{key}.{kind}.memory", "required (true or false)")
-        elif body["memory"][1].tag != "tag:yaml.org,2002:bool":
-            self.err(body["memory"][1], f"{key}.{kind}.memory", "must be true or false")
-        children = body.get("children")
-        if (
-            children is None
-            or not isinstance(children[1], yaml.SequenceNode)
-            or not children[1].value
-        ):
-            self.err(fields[kind][0], f"{key}.{kind}.children", "a non-empty list is required")
-            return
-        for i, child in enumerate(children[1].value):
-            self.tree(child, f"{key}.{kind}.children[{i}]")
-
-    def skill(
-        self, node: yaml.Node, fields: dict[str, tuple[yaml.Node, yaml.Node]], key: str
-    ) -> None:
-        self.unknown(fields, {"skill", "name", "params", "remap"}, key)
-        v = fields["skill"][1]
-        factory = self.skills.get(str(v.value))
-        if factory is None:
-            self.err(
-                v, f"{key}.skill", f"unknown skill {v.value!r}; registered: {sorted(self.skills)}"
-            )
-            return
-        accepted = set(inspect.signature(factory).parameters) - {"name"}
-        if "params" in fields:
-            params = self.mapping(fields["params"][1], f"{key}.params")
-            values: dict[str, Any] = {}
-            for name, (pk, pv) in (params or {}).items():
-                if name not in accepted:
-                    self.err(
-                        pk, f"{key}.params.{name}", f"skill {v.value!r} takes {sorted(accepted)}"
-                    )
-                elif not isinstance(pv, yaml.ScalarNode):
-                    self.err(pv, f"{key}.params.{name}", "must be a single value")
-                else:
-                    values[name] = _scalar(pv)
-            # The values the skill's own parameter model refuses, each at its line.
-            named = params or {}
-            found = [
-                (named[name][1] if name in named else fields["params"][1], name, msg)
-                for name, msg in param_problems(inspect.unwrap(factory), values)
-            ]
-            for at, name, msg in sorted(found, key=lambda f: f[0].start_mark.line):
-                self.err(at, f"{key}.params.{name}", msg)
-        target = ROUTE_SKILLS.get(str(v.value))
-        given = fields.get("params", (None, None))[1]
-        if target is not None and not (
-            isinstance(given, yaml.MappingNode) and target in self.items(given)
-        ):
-            self.err(node, f"{key}.params.{target}", "required: the member to reach")
-        if "remap" in fields:
-            remap = self.mapping(fields["remap"][1], f"{key}.remap")
-            for name, (_, rv) in (remap or {}).items():
-                if not str(rv.value).startswith("/"):
-                    self.err(rv, f"{key}.remap.{name}", "the target must be an absolute key (/...)")
-
-    def world(self, node: yaml.Node) -> None:
-        fields = self.mapping(node, "world")
-        if fields is None:
-            return
-        self.unknown(fields, {"members", "tower", "start", "faults"}, "world")
-        if ("members" in fields) == ("tower" in fields):
-            self.err(node, "world", "give either members (a row) or a tower and a start")
-            return
-        if "tower" in fields:
-            self.tower(node, fields)
-            return
-        if "faults" in fields:
-            self.err(fields["faults"][0], "world.faults", "faults are for a tower's robot")
-        members = fields["members"]
-        if not isinstance(members[1], yaml.SequenceNode):
-            self.err(node, "world.members", "a list of {member, aoa_deg} is required")
-            return
-        for i, m in enumerate(members[1].value):
-            entry = self.mapping(m, f"world.members[{i}]")
-            if entry is None:
-                continue
-            self.unknown(entry, {"member", "aoa_deg"}, f"world.members[{i}]")
-            for req in ("member", "aoa_deg"):
-                if req not in entry:
-                    self.err(m, f"world.members[{i}].{req}", "required")
-
-    def tower(self, node: yaml.Node, fields: dict[str, tuple[yaml.Node, yaml.Node]]) -> None:
-        if not isinstance(fields["tower"][1], yaml.ScalarNode):
-            self.err(fields["tower"][1], "world.tower", "a tower description file or 'default'")
-        if "start" not in fields:
-            self.err(node, "world.start", "required with a tower: {member, at, angle_deg}")
-            return
-        start = self.mapping(fields["start"][1], "world.start")
-        if start is None:
-            return
-        self.unknown(start, {"member", "at", "angle_deg"}, "world.start")
-        for req in ("member", "at", "angle_deg"):
-            if req not in start:
-                self.err(fields["start"][1], f"world.start.{req}", "required")
-        if "at" in start:
-            self.number(start["at"][1], "world.start.at", (0.0, 1.0))
-        if "angle_deg" in start:
-            self.number(start["angle_deg"][1], "world.start.angle_deg")
-        if "faults" in fields:
-            self.faults(fields["faults"][1])
-
-    def faults(self, node: yaml.Node) -> None:
-        for name, (k, v) in (self.mapping(node, "world.faults") or {}).items():
-            problem = (
-                fault_problem(name, _scalar(v))
-                if isinstance(v, yaml.ScalarNode)
-                else "must be a single value"
-            )
-            if problem is not None:
-                self.err(k, f"world.faults.{name}", problem)
 
 
 def load_mission(path: str | Path, skills: dict[str, Callable[..., Any]] | None = None) -> Mission:
     """Read and validate a mission file; :class:`MissionError` lists every problem."""
-    source = str(path)
-    try:
-        text = Path(path).read_text()
-    except OSError as e:
-        raise MissionError([f"{source}: cannot read: {e.strerror}"]) from e
-    try:
-        root = yaml.compose(text)
-    except yaml.YAMLError as e:
-        raise MissionError([f"{source}: not valid YAML: {e}"]) from e
-    v = _Validator(source, registered_skills() if skills is None else skills)
-    if root is None:
-        raise MissionError([f"{source}: empty file"])
-    fields = v.mapping(root, "(top)")
-    if fields is not None:
-        v.unknown(fields, {"schema", "mission", "description", "world", "tree"}, "(top)")
-        schema = fields.get("schema")
-        if schema is None or schema[1].value != SCHEMA:
-            v.err(root if schema is None else schema[1], "schema", f"must be {SCHEMA!r}")
-        if "mission" not in fields:
-            v.err(root, "mission", "a mission name is required")
-        if "tree" not in fields:
-            v.err(root, "tree", "required")
-        else:
-            v.tree(fields["tree"][1], "tree")
-        if "world" in fields:
-            v.world(fields["world"][1])
-    if v.problems:
-        raise MissionError(v.problems)
-    doc = yaml.safe_load(text)
-    spec = doc.get("world") or {}
-    world = tuple(
-        WorldMember(str(m["member"]), float(m["aoa_deg"])) for m in spec.get("members", [])
+    doc = load_yaml(path, MissionError)
+    skills = registered_skills() if skills is None else skills
+    spec = validate(MissionFile, doc, MissionError, context={"skills": skills})
+    problems = sorted(
+        _skill_problems(spec.tree, ("tree",), skills), key=lambda p: doc.line(p[0]) or 0
     )
-    start = spec.get("start")
-    climb = (
-        None
-        if start is None
-        else ClimbStart(str(start["member"]), float(start["at"]), float(start["angle_deg"]))
-    )
-    tower = None if "tower" not in spec else str(spec["tower"])
+    if problems:
+        raise MissionError([doc.problem(loc, msg) for loc, msg in problems])
+    world = spec.world
+    data = doc.data
     return Mission(
-        str(doc["mission"]),
-        str(doc.get("description", "")),
-        world,
-        doc["tree"],
-        source,
-        tower,
-        climb,
-        dict(spec.get("faults") or {}),
-        _lines(root, "", {}),
+        spec.mission,
+        spec.description,
+        tuple(world.members) if isinstance(world, RowWorld) else (),
+        data["tree"],
+        doc,
+        world.tower if isinstance(world, TowerWorld) else None,
+        world.start if isinstance(world, TowerWorld) else None,
+        dict(data["world"].get("faults") or {}) if isinstance(world, TowerWorld) else {},
     )
 
 
@@ -405,11 +320,11 @@ def route_targets(mission: Mission) -> list[RouteTarget]:
     of every climb_to_member, the ``goal`` of every climb_route)."""
     out: list[RouteTarget] = []
 
-    def walk(node: dict[str, Any], key: str) -> None:
+    def walk(node: dict[str, Any], key: Loc) -> None:
         for kind in COMPOSITES:
             if kind in node:
                 for i, child in enumerate(node[kind]["children"]):
-                    walk(child, f"{key}.{kind}.children[{i}]")
+                    walk(child, (*key, kind, "children", i))
                 return
         skill = str(node["skill"])
         param = ROUTE_SKILLS.get(skill)
@@ -418,14 +333,14 @@ def route_targets(mission: Mission) -> list[RouteTarget]:
             at = params.get("at")
             out.append(
                 RouteTarget(
-                    f"{key}.params.{param}",
+                    (*key, "params", param),
                     skill,
                     str(params[param]),
                     None if at is None else float(at),
                 )
             )
 
-    walk(mission.tree, "tree")
+    walk(mission.tree, ("tree",))
     return out
 
 
@@ -434,7 +349,7 @@ def unknown_members(mission: Mission, members: Collection[str], tower: str) -> l
     every route target) that ``members`` (the names of the tower ``tower``) lacks."""
     named = [(t.key, t.member) for t in route_targets(mission)]
     if mission.start is not None:
-        named.insert(0, ("world.start.member", mission.start.member))
+        named.insert(0, (("world", "start", "member"), mission.start.member))
     problems = []
     for key, name in named:
         if name in members:
@@ -451,14 +366,16 @@ class RemapResults(py_trees.behaviour.Behaviour):
     def __init__(self, name: str, remap: dict[str, str]) -> None:
         super().__init__(name)
         self.remap = remap
+        self.keys = {scoped(f"{NAMESPACE}/{src}"): scoped(dst) for src, dst in remap.items()}
+        """Source key -> target key, both in the tree's scope."""
         self.bb = self.attach_blackboard_client(name=name)
-        for src, dst in remap.items():
-            self.bb.register_key(f"{NAMESPACE}/{src}", access=Access.READ)
+        for src, dst in self.keys.items():
+            self.bb.register_key(src, access=Access.READ)
             self.bb.register_key(dst, access=Access.WRITE)
 
     def update(self) -> Status:
-        for src, dst in self.remap.items():
-            self.bb.set(dst, self.bb.get(f"{NAMESPACE}/{src}"))
+        for src, dst in self.keys.items():
+            self.bb.set(dst, self.bb.get(src))
         self.feedback_message = ", ".join(f"{s} -> {d}" for s, d in self.remap.items())
         return Status.SUCCESS
 

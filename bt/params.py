@@ -19,6 +19,7 @@ import pydantic
 from pydantic import Field
 
 from trusstouch.skills.errors import InputError
+from trusstouch.skills.schema import Strict, dotted, message
 
 Fraction = Annotated[float, Field(ge=0.0, le=1.0)]
 """Where along a member, from one end (0) to the other (1)."""
@@ -31,7 +32,7 @@ Seconds = Annotated[float, Field(gt=0.0)]
 Count = Annotated[int, Field(ge=0)]
 Seed = Annotated[int, Field(ge=0)]
 MemberName = Annotated[str, Field(min_length=1)]
-CONFIG = pydantic.ConfigDict(extra="forbid", allow_inf_nan=False)
+CONFIG = Strict.model_config
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -52,20 +53,18 @@ def params_model(factory: Callable[..., Any]) -> type[pydantic.BaseModel]:
 
 def param_problems(factory: Callable[..., Any], params: dict[str, Any]) -> list[tuple[str, str]]:
     """``(parameter, message)`` for each value the factory's model refuses."""
+    model = params_model(factory)
     try:
-        params_model(factory).model_validate(params)
+        model.model_validate(params)
     except pydantic.ValidationError as e:
-        return [(".".join(str(p) for p in err["loc"]), _message(err)) for err in e.errors()]
+        return [(dotted(tuple(err["loc"])), _message(err, model)) for err in e.errors()]
     return []
 
 
-def _message(err: Any) -> str:
-    given = err.get("input")
+def _message(err: Any, model: type[pydantic.BaseModel]) -> str:
     if err["type"] == "extra_forbidden":
-        return "not a parameter of this skill"
-    if err["type"] == "missing":
-        return "required"
-    return f"{err['msg']}, got {given!r}"
+        return f"not a parameter of this skill; it takes {sorted(model.model_fields)}"
+    return message(err, model)
 
 
 def checked(factory: F) -> F:

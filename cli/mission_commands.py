@@ -50,12 +50,12 @@ def load_checked_mission(path: Path) -> Mission:
     try:
         tower = load_tower(load_catalogue(), mission.tower_path())
     except TowerDescriptionError as e:
-        raise MissionError([mission.problem("world.tower", str(e))]) from None
+        raise MissionError([mission.problem(("world", "tower"), p) for p in e.problems]) from None
     problems = unknown_members(mission, [m.name for m in tower.members], tower.id)
     pad = mission.faults.get("dead_fsr")
     why = None if pad is None else _pad_problem(int(pad))
     if why is not None:
-        problems.append(mission.problem("world.faults.dead_fsr", why))
+        problems.append(mission.problem(("world", "faults", "dead_fsr"), why))
     if problems:
         raise MissionError(problems)
     return mission

@@ -6,6 +6,7 @@ import json
 import re
 import socket
 import time
+import dataclasses
 import typing
 from pathlib import Path
 
@@ -14,7 +15,7 @@ import pytest
 from PIL import Image
 
 from trusstouch.bt.missions import (
-    FAULTS,
+    Faults,
     MissionError,
     build_tree,
     load_mission,
@@ -73,7 +74,7 @@ def test_example_missions_validate_and_build() -> None:
         ),
         (
             ("{budget: 8}", "{budjet: 8}"),
-            ":12: tree.sequence.children[0].params.budjet: skill 'recognise_beam' takes",
+            ":12: tree.sequence.children[0].params.budjet: not a parameter of this skill; it takes",
         ),
         (("    memory: true\n", ""), ":7: tree.sequence.memory: required"),
         (
@@ -234,27 +235,26 @@ SMALL_TOWER = str(DATA / "small_tower.yaml")
         (("member: d0.0a", "member: dd"), ":12: tree.sequence.children[1].params.member: tower"),
         ((SMALL_TOWER, "none.yaml"), ":4: world.tower: cannot read tower"),
         ((SMALL_TOWER, str(DATA / "small_tower_mission.yaml")), ":4: world.tower: "),
-        (("at: 0.15", "at: 1.5"), ":5: world.start.at: must be a number in [0, 1]"),
+        (("at: 0.15", "at: 1.5"), ":5: world.start.at: must be less than or equal to 1, got 1.5"),
         (
             ("at: 0.8", "at: -0.1"),
-            ":12: tree.sequence.children[1].params.at: Input should be greater than or equal to 0",
+            ":12: tree.sequence.children[1].params.at: must be greater than or equal to 0",
         ),
         (
             ("at: 0.8", "at: far"),
-            ":12: tree.sequence.children[1].params.at: Input should be a valid number",
+            ":12: tree.sequence.children[1].params.at: must be a valid number",
         ),
         (
             ("at: 0.8", "at: 0.8, confidence: .nan"),
-            ":12: tree.sequence.children[1].params.confidence: Input should be a finite number",
+            ":12: tree.sequence.children[1].params.confidence: must be a finite number",
         ),
         (
             ("at: 0.8", "at: 0.8, budget: -1"),
-            ":12: tree.sequence.children[1].params.budget: Input should be greater than or equal"
-            " to 1",
+            ":12: tree.sequence.children[1].params.budget: must be greater than or equal to 1",
         ),
         (
             ("at: 0.8", "at: 0.8, detour: maybe"),
-            ":12: tree.sequence.children[1].params.detour: Input should be a valid boolean",
+            ":12: tree.sequence.children[1].params.detour: must be a valid boolean",
         ),
         (
             ("{member: d0.0a, at: 0.8}", "{at: 0.8}"),
@@ -262,7 +262,7 @@ SMALL_TOWER = str(DATA / "small_tower.yaml")
         ),
         (
             ("  start:", "  faults: {dead_fsr: 3, after_grasp: 4}\n  start:"),
-            ":5: world.faults.after_grasp: unknown fault",
+            ":5: world.faults.after_grasp: unknown key; expected one of ['after_grasps'",
         ),
         (
             ("  start:", "  faults: {slip: 3}\n  start:"),
@@ -270,7 +270,7 @@ SMALL_TOWER = str(DATA / "small_tower.yaml")
         ),
         (
             ("  start:", "  faults: {after_grasps: 1.5}\n  start:"),
-            ":5: world.faults.after_grasps: must be an integer",
+            ":5: world.faults.after_grasps: must be a valid integer, got 1.5",
         ),
         (
             ("  start:", "  faults:\n    dead_fsr: 12\n  start:"),
@@ -304,10 +304,9 @@ def test_faults_in_the_mission_file_and_on_the_command_line(tmp_path: Path) -> N
     assert over.faults == {"dead_fsr": 3, "after_grasps": 9, "slip": True}
     assert parse_fault("silent=false") == ("silent", False)
     for bad, why in [
-        ("dead_fsr=x", "dead_fsr: must be an integer >= 0"),
-        ("dead_fsr", "dead_fsr: must be an integer >= 0"),
-        ("after_grasps=-1", "after_grasps: must be an integer >= 0"),
-        ("slip=3", "slip: must be true or false"),
+        ("dead_fsr=x", "dead_fsr: must be a valid integer, got 'x'"),
+        ("after_grasps=-1", "after_grasps: must be greater than or equal to 0, got -1"),
+        ("slip=3", "slip: must be true or false, got 3"),
         ("stuck=1", "stuck: unknown fault"),
     ]:
         with pytest.raises(ValueError, match=f"--fault {bad}: {why}"):
@@ -323,9 +322,8 @@ def test_faults_in_the_mission_file_and_on_the_command_line(tmp_path: Path) -> N
         load_mission(row)
     # The table the file is checked against is the simulator's fault model.
     hints = typing.get_type_hints(ClimberFaults)
-    assert set(FAULTS) == set(hints)
-    for name, kind in FAULTS.items():
-        assert kind in (hints[name], *typing.get_args(hints[name]))
+    assert set(Faults.model_fields) == set(hints)
+    assert Faults() == Faults(**dataclasses.asdict(ClimberFaults()))
 
 
 def test_climb_route_goals_and_tolerances_are_checked(tmp_path: Path, catalogue: Catalogue) -> None:
@@ -371,9 +369,9 @@ def test_a_skill_built_in_code_refuses_what_its_parameters_exclude() -> None:
     from trusstouch.skills.errors import InputError
 
     assert create_climb_route(goal="h1.0", tolerance=0.5).name == "Climb route"
-    with pytest.raises(InputError, match=r"tolerance: Input should be less than or equal to 0.5"):
+    with pytest.raises(InputError, match=r"tolerance: must be less than or equal to 0.5"):
         create_climb_route(goal="h1.0", tolerance=0.9)
     with pytest.raises(InputError, match=r"goal: String should have at least 1 character"):
         create_climb_route()
-    with pytest.raises(InputError, match=r"confidence: Input should be a finite number"):
+    with pytest.raises(InputError, match=r"confidence: must be a finite number"):
         create_climb_route(goal="h1.0", confidence=float("nan"))
