@@ -1,25 +1,28 @@
 """Gripper description files: the geometry, stiffness and pad layout the simulator builds.
 
 The default file describes the thesis's gripper #6; the topology designer writes new ones.
+:class:`GripperFile` is the file's schema, one model per section; a valid file becomes a
+:class:`GripperDescription` of plain dataclasses.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 
-import yaml
+import pydantic_core
+from pydantic import ConfigDict, Field, StrictFloat, StrictInt, field_validator, model_validator
 
-from trusstouch.skills.errors import InputError
 from trusstouch.skills.files import read_description
+from trusstouch.skills.schema import Loc, SchemaError, Strict, read_yaml, validate
 
 SCHEMA = "trusstouch-gripper/1"
 
 
-class GripperDescriptionError(InputError):
+class GripperDescriptionError(SchemaError):
     """A gripper description is missing, malformed or physically impossible."""
 
 
@@ -93,78 +96,158 @@ class GripperDescription:
         return len(self.pad_names)
 
 
-def _section(doc: dict[str, Any], key: str, cls: type[Any], source: str) -> Any:
-    spec = doc.get(key)
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    if not isinstance(spec, dict):
-        raise GripperDescriptionError(f"{source}: '{key}' must be a mapping of {list(fields)}")
-    missing, unknown = set(fields) - set(spec), set(spec) - set(fields)
-    if missing or unknown:
-        raise GripperDescriptionError(
-            f"{source}: '{key}' missing {sorted(missing)}, unknown {sorted(unknown)}"
+Number = StrictFloat
+"""A finite number (an integer will do; true/false and text will not)."""
+Positive = Annotated[StrictFloat, Field(gt=0)]
+NonNegative = Annotated[StrictFloat, Field(ge=0)]
+
+
+class PalmSpec(Strict):
+    """The palm block (mm): its face's x extent, its thickness and z depth."""
+
+    width: Positive
+    thickness: Positive
+    depth: Positive
+
+
+class FingersSpec(Strict):
+    """Each finger: a chain of ``links`` links (mm, kg, N m, degrees)."""
+
+    hinge_x: Number
+    links: Annotated[StrictInt, Field(ge=1)]
+    link_length: Positive
+    thickness: Positive
+    width: Positive
+    link_mass_kg: Positive
+    flexure_torque: Positive
+    rest_curl: Number
+
+
+class ActuatorSpec(Strict):
+    """The linear actuator: stroke (mm), finger angles (degrees), speed, torque."""
+
+    stroke: Positive
+    open_angle: Number
+    closed_angle: Number
+    curl_per_joint: Number
+    speed: Positive
+    stall_torque: Positive
+
+
+class PadsSpec(Strict):
+    """The FSR pads: button size and height (mm), palm positions, finger links."""
+
+    size: Positive
+    proud: Number
+    palm_x: tuple[Number, ...]
+    finger_links: tuple[Annotated[StrictInt, Field(ge=0)], ...]
+
+
+class ContactSpec(Strict):
+    """Pad-to-steel contact: stiffness, damping and Coulomb friction."""
+
+    stiffness: Positive
+    damping: NonNegative
+    friction: NonNegative
+
+
+class GripperFile(Strict):
+    """A gripper description file; pads must sit on the palm and on links that exist."""
+
+    model_config = ConfigDict(**Strict.model_config, coerce_numbers_to_str=True)
+
+    schema_: Literal["trusstouch-gripper/1"] = Field(alias="schema")
+    id: str
+    title: str = ""
+    palm: PalmSpec
+    fingers: FingersSpec
+    actuator: ActuatorSpec
+    pads: PadsSpec
+    contact: ContactSpec
+
+    @model_validator(mode="before")
+    @classmethod
+    def _a_gripper(cls, data: Any) -> Any:
+        """A file of another kind gets one line, not one per key it does not share."""
+        if not isinstance(data, dict):
+            raise ValueError(
+                f"not a gripper description: expected a mapping with 'schema: {SCHEMA}'"
+            )
+        if data.get("schema") != SCHEMA:
+            given = data.get("schema")
+            why = (
+                f"required: a gripper description declares 'schema: {SCHEMA}'"
+                if given is None
+                else f"must be {SCHEMA!r}, got {given!r}: not a gripper description"
+            )
+            raise _problems_at(cls, [(("schema",), given, why)])
+        return data
+
+    @field_validator("id")
+    @classmethod
+    def _named(cls, name: str) -> str:
+        if not name:
+            raise ValueError("must not be empty")
+        return name
+
+    @model_validator(mode="after")
+    def _pads_fit(self) -> GripperFile:
+        half, size, links = self.palm.width / 2, self.pads.size, self.fingers.links
+        found: list[tuple[Loc, Any, str]] = [
+            (
+                ("pads", "palm_x", i),
+                x,
+                f"places a {size:g} mm pad off the palm: |x| + size/2 = {abs(x) + size / 2:g} mm "
+                f"> palm.width/2 = {half:g} mm",
+            )
+            for i, x in enumerate(self.pads.palm_x)
+            if abs(x) + size / 2 > half
+        ]
+        found += [
+            (
+                ("pads", "finger_links", i),
+                k,
+                f"no link {k}: the fingers have links 0..{links - 1}",
+            )
+            for i, k in enumerate(self.pads.finger_links)
+            if k >= links
+        ]
+        if found:
+            raise _problems_at(type(self), found)
+        return self
+
+    def description(self, sha256: str) -> GripperDescription:
+        """The description this file gives; ``sha256`` identifies the file's text."""
+        return GripperDescription(
+            id=self.id,
+            title=self.title,
+            palm=Palm(**self.palm.model_dump()),
+            fingers=Fingers(**self.fingers.model_dump()),
+            actuator=Actuator(**self.actuator.model_dump()),
+            pads=Pads(**self.pads.model_dump()),
+            contact=Contact(**self.contact.model_dump()),
+            sha256=sha256,
         )
-    values: dict[str, Any] = {}
-    for name, f in fields.items():
-        v = spec[name]
-        if f.type in ("tuple[float, ...]", "tuple[int, ...]"):
-            if not isinstance(v, list) or not all(isinstance(x, int | float) for x in v):
-                raise GripperDescriptionError(f"{source}: '{key}.{name}' must be a list of numbers")
-            v = tuple(int(x) if "int" in f.type else float(x) for x in v)
-        elif f.type == "int":
-            if not isinstance(v, int) or v < 1:
-                raise GripperDescriptionError(
-                    f"{source}: '{key}.{name}' must be a positive integer"
-                )
-        elif not isinstance(v, int | float) or isinstance(v, bool):
-            raise GripperDescriptionError(f"{source}: '{key}.{name}' must be a number, got {v!r}")
-        else:
-            v = float(v)
-        values[name] = v
-    return cls(**values)
+
+
+def _problems_at(
+    model: type, found: Sequence[tuple[Loc, Any, str]]
+) -> pydantic_core.ValidationError:
+    """Problems a validator finds under other keys, each to be reported at its own key."""
+    return pydantic_core.ValidationError.from_exception_data(
+        model.__name__,
+        [
+            {"type": "value_error", "loc": loc, "input": given, "ctx": {"error": ValueError(msg)}}
+            for loc, given, msg in found
+        ],
+    )
 
 
 def parse_gripper(text: str, source: str) -> GripperDescription:
     """Parse and validate the YAML text of a gripper description."""
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        raise GripperDescriptionError(f"{source}: not valid YAML ({e})") from e
-    if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
-        raise GripperDescriptionError(f"{source}: expected 'schema: {SCHEMA}'")
-    g = GripperDescription(
-        id=str(doc.get("id", "")),
-        title=str(doc.get("title", "")),
-        palm=_section(doc, "palm", Palm, source),
-        fingers=_section(doc, "fingers", Fingers, source),
-        actuator=_section(doc, "actuator", Actuator, source),
-        pads=_section(doc, "pads", Pads, source),
-        contact=_section(doc, "contact", Contact, source),
-        sha256=hashlib.sha256(text.encode()).hexdigest(),
-    )
-    if not g.id:
-        raise GripperDescriptionError(f"{source}: 'id' is required")
-    positive = {
-        "palm.width": g.palm.width,
-        "fingers.link_length": g.fingers.link_length,
-        "fingers.thickness": g.fingers.thickness,
-        "fingers.link_mass_kg": g.fingers.link_mass_kg,
-        "fingers.flexure_torque": g.fingers.flexure_torque,
-        "actuator.stroke": g.actuator.stroke,
-        "actuator.speed": g.actuator.speed,
-        "actuator.stall_torque": g.actuator.stall_torque,
-        "pads.size": g.pads.size,
-        "contact.stiffness": g.contact.stiffness,
-    }
-    bad = [k for k, v in positive.items() if v <= 0]
-    if bad:
-        raise GripperDescriptionError(f"{source}: {bad} must be positive")
-    if any(k < 0 or k >= g.fingers.links for k in g.pads.finger_links):
-        raise GripperDescriptionError(
-            f"{source}: pads.finger_links must index links 0..{g.fingers.links - 1}"
-        )
-    if any(abs(x) + g.pads.size / 2 > g.palm.width / 2 for x in g.pads.palm_x):
-        raise GripperDescriptionError(f"{source}: pads.palm_x places a pad off the palm")
-    return g
+    doc = read_yaml(text, source, GripperDescriptionError)
+    spec = validate(GripperFile, doc, GripperDescriptionError)
+    return spec.description(hashlib.sha256(text.encode()).hexdigest())
 
 
 def load_gripper(path: str | Path | None = None) -> GripperDescription:

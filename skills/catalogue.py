@@ -1,25 +1,33 @@
 """The beam catalogue: members, their symmetry, the angle-of-approach grid and target sets.
 
 Loaded from a YAML file (the packaged default is ``data/catalogue.yaml``) so that users can
-add their own members and sets.
+add their own members and sets; :class:`CatalogueFile` is its schema.
 """
 
 from __future__ import annotations
 
 import hashlib
 import inspect
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
-import yaml
+import pydantic_core
+from pydantic import (
+    ConfigDict,
+    Field,
+    StrictFloat,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 from trusstouch.skills import sections
-from trusstouch.skills.errors import InputError
 from trusstouch.skills.files import read_description
+from trusstouch.skills.schema import Loc, SchemaError, Strict, read_yaml, validate
 from trusstouch.skills.sections import Section
 
 SCHEMA = "trusstouch-catalogue/1"
@@ -52,7 +60,7 @@ FAMILIES: dict[str, Family] = {
 }
 
 
-class CatalogueError(InputError):
+class CatalogueError(SchemaError):
     """A catalogue file or a lookup in it is invalid; the message names the problem."""
 
 
@@ -177,54 +185,139 @@ class Catalogue:
             ) from None
 
 
-def _parse(doc: Any, source: str, sha256: str) -> Catalogue:
-    def fail(msg: str) -> CatalogueError:
-        return CatalogueError(f"{source}: {msg}")
+Dimension = Annotated[StrictFloat, Field(ge=0)]
+"""A length in millimetres (or a slope): a finite number, not negative."""
 
-    if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
-        raise fail(f"not a catalogue: expected 'schema: {SCHEMA}'")
-    step = doc.get("aoa_step_deg", 10)
-    if not isinstance(step, int | float) or step <= 0:
-        raise fail(f"aoa_step_deg must be a positive number, got {step!r}")
-    members: dict[str, Member] = {}
-    for mid, spec in (doc.get("members") or {}).items():
-        if not isinstance(spec, dict):
-            raise fail(f"members.{mid}: expected a mapping")
-        fam = FAMILIES.get(spec.get("family", ""))
+
+class MemberSpec(Strict):
+    """A member as the file gives it: its dimensions must make a section of positive area."""
+
+    model_config = ConfigDict(**Strict.model_config, coerce_numbers_to_str=True)
+
+    family: str
+    standard: str = ""
+    dims: dict[str, Dimension]
+
+    @field_validator("family")
+    @classmethod
+    def _known_family(cls, name: str) -> str:
+        if name not in FAMILIES:
+            raise ValueError(f"must be one of {list(FAMILIES)}, got {name!r}")
+        return name
+
+    @field_validator("dims")
+    @classmethod
+    def _valid_section(cls, dims: dict[str, float], info: ValidationInfo) -> dict[str, float]:
+        fam = FAMILIES.get(info.data.get("family", ""))
         if fam is None:
-            raise fail(
-                f"members.{mid}.family: {spec.get('family')!r} is not one of {list(FAMILIES)}"
-            )
-        dims = spec.get("dims") or {}
+            return dims  # the family is reported; its parameters are unknown
         required = {p for p in fam.parameters if p != "taper"}
         missing, unknown = required - set(dims), set(dims) - set(fam.parameters)
         if missing or unknown:
-            raise fail(f"members.{mid}.dims: missing {sorted(missing)}, unknown {sorted(unknown)}")
-        bad = [k for k, v in dims.items() if not isinstance(v, int | float) or v < 0]
-        if bad:
-            raise fail(f"members.{mid}.dims: {bad} must be non-negative numbers")
-        m = Member(
-            str(mid), fam, str(spec.get("standard", "")), {k: float(v) for k, v in dims.items()}
-        )
+            found = [
+                f"{what} {sorted(keys)}"
+                for what, keys in (("missing", missing), ("unknown", unknown))
+                if keys
+            ]
+            raise ValueError(f"{', '.join(found)}; {fam.name} takes {list(fam.parameters)}")
         try:
-            area = m.section.area_mm2
+            area = fam.builder(**dims).area_mm2
         except (ValueError, ZeroDivisionError, FloatingPointError) as e:
-            raise fail(f"members.{mid}: dimensions give no valid section ({e})") from e
+            raise ValueError(f"the dimensions give no valid section ({e})") from e
         if not np.isfinite(area) or area <= 0:
-            raise fail(f"members.{mid}: dimensions give no valid section")
-        members[str(mid)] = m
-    sets: dict[str, TargetSet] = {}
-    for name, spec in (doc.get("sets") or {}).items():
-        ids = spec.get("members") if isinstance(spec, dict) else None
-        if not isinstance(ids, list) or not ids:
-            raise fail(f"sets.{name}.members: expected a non-empty list")
-        unknown_ids = [i for i in ids if i not in members]
-        if unknown_ids:
-            raise fail(f"sets.{name}.members: unknown members {unknown_ids}")
-        sets[str(name)] = TargetSet(
-            str(name), str(spec.get("title", "")), tuple(members[i] for i in ids), float(step)
-        )
-    return Catalogue(str(doc.get("id", "unnamed")), members, sets, sha256)
+            raise ValueError(f"the dimensions give no valid section (area {area} mm2)")
+        return dims
+
+
+class SetSpec(Strict):
+    """A target set as the file gives it: a title and the ids of at least one member."""
+
+    model_config = ConfigDict(**Strict.model_config, coerce_numbers_to_str=True)
+
+    title: str = ""
+    members: list[str]
+
+    @field_validator("members")
+    @classmethod
+    def _not_empty(cls, ids: list[str]) -> list[str]:
+        if not ids:
+            raise ValueError("must name at least one member")
+        return ids
+
+
+class CatalogueFile(Strict):
+    """A catalogue file: members by id, target sets naming them, the AoA grid's step."""
+
+    model_config = ConfigDict(**Strict.model_config, coerce_numbers_to_str=True)
+
+    schema_: Literal["trusstouch-catalogue/1"] = Field(alias="schema")
+    id: str = "unnamed"
+    aoa_step_deg: Annotated[StrictFloat, Field(gt=0)] = 10.0
+    members: dict[str, MemberSpec] = Field(default_factory=dict)
+    sets: dict[str, SetSpec] = Field(default_factory=dict)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _a_catalogue(cls, data: Any) -> Any:
+        """A file of another kind gets one line, not one per key it does not share."""
+        if not isinstance(data, dict):
+            raise ValueError(f"not a catalogue: expected a mapping with 'schema: {SCHEMA}'")
+        if data.get("schema") != SCHEMA:
+            given = data.get("schema")
+            why = (
+                f"required: a catalogue file declares 'schema: {SCHEMA}'"
+                if given is None
+                else f"must be {SCHEMA!r}, got {given!r}: not a catalogue file"
+            )
+            raise _problems_at(cls, [(("schema",), given, why)])
+        return data
+
+    @field_validator("aoa_step_deg")
+    @classmethod
+    def _divides_a_turn(cls, step: float) -> float:
+        aoa_grid(step)
+        return step
+
+    @model_validator(mode="after")
+    def _sets_name_members(self) -> CatalogueFile:
+        unknown = [
+            (
+                ("sets", name, "members", i),
+                mid,
+                f"unknown member {mid!r}; known: {', '.join(self.members)}",
+            )
+            for name, s in self.sets.items()
+            for i, mid in enumerate(s.members)
+            if mid not in self.members
+        ]
+        if unknown:
+            raise _problems_at(type(self), unknown)
+        return self
+
+    def catalogue(self, sha256: str) -> Catalogue:
+        """The catalogue this file describes; ``sha256`` identifies the file's text."""
+        members = {
+            mid: Member(mid, FAMILIES[m.family], m.standard, dict(m.dims))
+            for mid, m in self.members.items()
+        }
+        sets = {
+            name: TargetSet(name, s.title, tuple(members[i] for i in s.members), self.aoa_step_deg)
+            for name, s in self.sets.items()
+        }
+        return Catalogue(self.id, members, sets, sha256)
+
+
+def _problems_at(
+    model: type, found: Sequence[tuple[Loc, Any, str]]
+) -> pydantic_core.ValidationError:
+    """Problems a validator finds under other keys, each to be reported at its own key."""
+    return pydantic_core.ValidationError.from_exception_data(
+        model.__name__,
+        [
+            {"type": "value_error", "loc": loc, "input": given, "ctx": {"error": ValueError(msg)}}
+            for loc, given, msg in found
+        ],
+    )
 
 
 def load_catalogue(path: str | Path | None = None) -> Catalogue:
@@ -232,8 +325,5 @@ def load_catalogue(path: str | Path | None = None) -> Catalogue:
     text, source = read_description(
         path, "trusstouch.skills.data", "catalogue.yaml", "catalogue", CatalogueError
     )
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        raise CatalogueError(f"{source}: not valid YAML ({e})") from e
-    return _parse(doc, source, hashlib.sha256(text.encode()).hexdigest())
+    spec = validate(CatalogueFile, read_yaml(text, source, CatalogueError), CatalogueError)
+    return spec.catalogue(hashlib.sha256(text.encode()).hexdigest())

@@ -150,7 +150,78 @@ def test_user_catalogue_and_errors(tmp_path: Path) -> None:
         load_catalogue(tmp_path / "nope.yaml")
     unknown = tmp_path / "unknown.yaml"
     unknown.write_text(good.read_text().replace("[L30]", "[L31]"))
-    with pytest.raises(CatalogueError, match="unknown members"):
+    with pytest.raises(CatalogueError, match=r"sets\.a\.members\[0\]: unknown member 'L31'"):
         load_catalogue(unknown)
     with pytest.raises(CatalogueError, match="unknown member 'X'"):
         c.member("X")
+
+
+GOOD = """\
+schema: trusstouch-catalogue/1
+id: mine
+members:
+  L30:
+    family: angle
+    dims: {h: 30, b: 30, t: 3, r1: 5, r2: 2.5}
+  C20: {family: circular_hollow, dims: {d: 20, t: 2}}
+sets:
+  a: {members: [L30, C20]}
+"""
+
+
+def _problems(tmp_path: Path, text: str) -> list[str]:
+    """The problem lines of a catalogue file with ``text``, without the file's name."""
+    path = tmp_path / "cat.yaml"
+    path.write_text(text)
+    with pytest.raises(CatalogueError) as e:
+        load_catalogue(path)
+    assert all(p.startswith(f"{path}:") for p in e.value.problems)
+    return [p.removeprefix(f"{path}:") for p in e.value.problems]
+
+
+def test_catalogue_errors_name_line_and_key(tmp_path: Path) -> None:
+    bad = GOOD.replace("h: 30", "h: .nan").replace("t: 3,", "t: -3,")
+    bad = bad.replace("circular_hollow", "oval").replace("id: mine", "id: mine\ncolour: red")
+    assert _problems(tmp_path, bad) == [
+        "3: colour: unknown key; expected one of "
+        "['aoa_step_deg', 'id', 'members', 'schema', 'sets']",
+        "7: members.L30.dims.h: must be a finite number, got nan",
+        "7: members.L30.dims.t: must be greater than or equal to 0, got -3",
+        "8: members.C20.family: must be one of ['angle', 'tee', 'i_beam', 'channel', "
+        "'square_hollow', 'circular_hollow'], got 'oval'",
+    ]
+
+
+def test_catalogue_checks_sections_sets_and_the_aoa_step(tmp_path: Path) -> None:
+    no_area = GOOD.replace("{d: 20, t: 2}", "{d: 0, t: 0}")
+    assert _problems(tmp_path, no_area) == [
+        "7: members.C20.dims: the dimensions give no valid section (float division by zero)"
+    ]
+    missing = GOOD.replace(", r2: 2.5", ", r3: 1")
+    [line] = _problems(tmp_path, missing)
+    assert line.startswith("6: members.L30.dims: missing ['r2'], unknown ['r3']; angle takes")
+    unknown = GOOD.replace("[L30, C20]", "[L30, X1, X2]")
+    assert _problems(tmp_path, unknown) == [
+        "9: sets.a.members[1]: unknown member 'X1'; known: L30, C20",
+        "9: sets.a.members[2]: unknown member 'X2'; known: L30, C20",
+    ]
+    empty = GOOD + "  b: {members: []}\n"
+    assert _problems(tmp_path, empty) == ["10: sets.b.members: must name at least one member"]
+    step = GOOD.replace("id: mine", "id: mine\naoa_step_deg: 7")
+    assert _problems(tmp_path, step) == [
+        "3: aoa_step_deg: AoA step 7.0 deg does not divide 360 deg"
+    ]
+
+
+def test_a_file_of_another_kind_is_one_line(tmp_path: Path) -> None:
+    gripper = "schema: trusstouch-gripper/1\nid: g\npalm: {width: 1}\n"
+    assert _problems(tmp_path, gripper) == [
+        "1: schema: must be 'trusstouch-catalogue/1', got 'trusstouch-gripper/1': "
+        "not a catalogue file"
+    ]
+    assert _problems(tmp_path, "id: x\n") == [
+        "1: schema: required: a catalogue file declares 'schema: trusstouch-catalogue/1'"
+    ]
+    assert _problems(tmp_path, "schema: [\n") == [
+        "2: not valid YAML: expected the node content, but found '<stream end>'"
+    ]
