@@ -15,6 +15,7 @@ from typing import Any
 import py_trees
 from py_trees.common import Access, Status
 
+from trusstouch.bt.blackboard import scoped
 from trusstouch.skills.gripper_interface import Gripper, Request, RequestState
 from trusstouch.skills.model import TactileModel
 from trusstouch.skills.policies import make_policy
@@ -30,7 +31,7 @@ class RecogniseBeamLeaf(py_trees.behaviour.Behaviour):
 
     def __init__(self, name: str, namespace: str = NAMESPACE) -> None:
         super().__init__(name)
-        self.bb = self.attach_blackboard_client(name=name, namespace=namespace)
+        self.bb = self.attach_blackboard_client(name=name, namespace=scoped(namespace))
         self.bb.register_key("failure", access=Access.WRITE)
 
     def fail(self, reason: str) -> Status:
@@ -281,7 +282,7 @@ class UntilConfident(py_trees.decorators.Decorator):
         self, name: str, child: py_trees.behaviour.Behaviour, namespace: str = NAMESPACE
     ) -> None:
         super().__init__(name=name, child=child)
-        self.bb = self.attach_blackboard_client(name=name, namespace=namespace)
+        self.bb = self.attach_blackboard_client(name=name, namespace=scoped(namespace))
         self.bb.register_key("recogniser", access=Access.READ)
         self.bb.register_key("failure", access=Access.READ)
 

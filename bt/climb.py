@@ -40,6 +40,7 @@ from trusstouch.bt.behaviours import (
     Release,
     Rotate,
 )
+from trusstouch.bt.blackboard import scoped
 from trusstouch.bt.params import (
     Budget,
     Confidence,
@@ -146,7 +147,7 @@ class SafetyMonitor(py_trees.behaviour.Behaviour):
     def __init__(self, name: str = "Safety monitor") -> None:
         super().__init__(name)
         self.climber: Climber | None = None
-        self.bb = self.attach_blackboard_client(name=name, namespace=CLIMB)
+        self.bb = self.attach_blackboard_client(name=name, namespace=scoped(CLIMB))
         self.bb.register_key("failure", access=Access.WRITE)
 
     def setup(self, **kwargs: Any) -> None:
@@ -168,7 +169,9 @@ class IsSecure(RecogniseBeamLeaf):
 
     def __init__(self, name: str = "Secure?") -> None:
         super().__init__(name, namespace=CLIMB)
-        self.reader = self.attach_blackboard_client(name=f"{name} reader", namespace=NAMESPACE)
+        self.reader = self.attach_blackboard_client(
+            name=f"{name} reader", namespace=scoped(NAMESPACE)
+        )
         self.reader.register_key("observation", access=Access.READ)
         self.fsr_names: tuple[str, ...] = ()
 
@@ -196,7 +199,9 @@ class NextHoldApproach(RecogniseBeamLeaf):
     def __init__(self, name: str = "Next approach to hold") -> None:
         super().__init__(name, namespace=CLIMB)
         self.bb.register_key("hold_shift_deg", access=Access.WRITE)
-        self.writer = self.attach_blackboard_client(name=f"{name} writer", namespace=NAMESPACE)
+        self.writer = self.attach_blackboard_client(
+            name=f"{name} writer", namespace=scoped(NAMESPACE)
+        )
         self.writer.register_key("next_shift_deg", access=Access.WRITE)
         self.climber: Climber | None = None
 
@@ -219,7 +224,9 @@ class IsMappedMember(RecogniseBeamLeaf):
     def __init__(self, name: str, member: str, expect: str | None) -> None:
         super().__init__(name, namespace=CLIMB)
         self.member, self.expect = member, expect
-        self.reader = self.attach_blackboard_client(name=f"{name} reader", namespace=NAMESPACE)
+        self.reader = self.attach_blackboard_client(
+            name=f"{name} reader", namespace=scoped(NAMESPACE)
+        )
         self.reader.register_key("member", access=Access.READ)
         self.climber: Climber | None = None
 
@@ -264,7 +271,9 @@ class RecordStep(StartStep):
         super().__init__(name)
         self.member = member
         self.bb.register_key("steps", access=Access.WRITE)
-        self.reader = self.attach_blackboard_client(name=f"{name} reader", namespace=NAMESPACE)
+        self.reader = self.attach_blackboard_client(
+            name=f"{name} reader", namespace=scoped(NAMESPACE)
+        )
         for key in ("member", "aoa_deg", "confidence", "grasps"):
             self.reader.register_key(key, access=Access.READ)
 

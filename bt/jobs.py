@@ -9,7 +9,7 @@ import py_trees
 from py_trees.common import Status
 
 from trusstouch.bt.behaviours import NAMESPACE
-from trusstouch.bt.blackboard import read, reader, reset
+from trusstouch.bt.blackboard import read, reader, reset, scoped, tree_scope
 from trusstouch.bt.climb import CLIMB
 from trusstouch.bt.missions import Mission
 from trusstouch.bt.recognise_beam import create_recognise_beam_subtree
@@ -22,6 +22,8 @@ from trusstouch.skills.model import TactileModel
 
 Tick = Callable[[], None]
 """Called after every step, e.g. to advance a simulated clock."""
+SCOPE = "/recognise_job"
+"""The blackboard scope of a recognition job's tree (a mission's is its own)."""
 
 
 class RecogniseJob:
@@ -38,10 +40,11 @@ class RecogniseJob:
     ) -> None:
         self.budget = budget
         self.after_tick = after_tick
-        self.root = create_recognise_beam_subtree(budget=budget)
+        with tree_scope(SCOPE):
+            self.root = create_recognise_beam_subtree(budget=budget)
         reset(self.root)
         fields = ("recogniser", "member", "aoa_deg", "confidence", "grasps", "failure")
-        self.reader = reader("Recognise job", (f"{NAMESPACE}/{f}" for f in fields))
+        self.reader = reader("Recognise job", (self._key(f) for f in fields))
         self.tree = py_trees.trees.BehaviourTree(self.root)
         self.tree.setup(gripper=gripper, clock=clock, model=model)
         self.progress = 0
@@ -53,23 +56,27 @@ class RecogniseJob:
             return self._result
         self.tree.tick()
         self.after_tick()
-        rec = read(self.reader, f"{NAMESPACE}/recogniser")
+        rec = read(self.reader, self._key("recogniser"))
         grasps = rec.grasps if rec is not None else 0
         self.progress = min(99, round(100 * grasps / self.budget))
         if self.root.status is Status.SUCCESS:
             bb = self.reader
             found = Recognition(
-                str(bb.get(f"{NAMESPACE}/member")),
-                float(bb.get(f"{NAMESPACE}/aoa_deg")),
-                float(bb.get(f"{NAMESPACE}/confidence")),
-                int(bb.get(f"{NAMESPACE}/grasps")),
+                str(bb.get(self._key("member"))),
+                float(bb.get(self._key("aoa_deg"))),
+                float(bb.get(self._key("confidence"))),
+                int(bb.get(self._key("grasps"))),
             )
             self._found.append(found)
             self._finish(JobResult(True, found.text()))
         elif self.root.status is Status.FAILURE:
-            failure = read(self.reader, f"{NAMESPACE}/failure", "recognition failed")
+            failure = read(self.reader, self._key("failure"), "recognition failed")
             self._finish(JobResult(False, str(failure)))
         return self._result
+
+    @staticmethod
+    def _key(field: str) -> str:
+        return scoped(f"{NAMESPACE}/{field}", SCOPE)
 
     def recognitions(self) -> list[Recognition]:
         found, self._found = self._found, []
@@ -101,7 +108,8 @@ class MissionJob:
     ) -> None:
         drivers = {"climber": climber, "gripper": FreeGripper(climber)}
         self.run = MissionRun(mission, model, drivers, clock, max_s=max_s)
-        self.reader = reader("Mission job", [f"{CLIMB}/steps"])
+        self.steps = self.run.key(f"{CLIMB}/steps")
+        self.reader = reader("Mission job", [self.steps])
         self.after_tick = after_tick
         self.paused = False
         self.progress = 0
@@ -118,7 +126,7 @@ class MissionJob:
         return JobResult(result.status == "SUCCESS", result.reason)
 
     def recognitions(self) -> list[Recognition]:
-        steps = read(self.reader, f"{CLIMB}/steps") or []
+        steps = read(self.reader, self.steps) or []
         new = [
             Recognition(
                 str(s["recognised"]),

@@ -20,12 +20,14 @@ The route taken (each planned route, each failed step and why) is kept under
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from typing import Any
 
 import py_trees
 from py_trees.common import Access, Status
 
 from trusstouch.bt.behaviours import NAMESPACE, Release
+from trusstouch.bt.blackboard import current_scope, scoped, tree_scope
 from trusstouch.bt.climb import CLIMB, climber_of, create_climb_to_member, recognition_params
 from trusstouch.bt.params import (
     Budget,
@@ -74,13 +76,17 @@ class ClimbRoute(py_trees.decorators.Decorator):
         self.stop_short = stop_short
         """Stop at the member before the goal, by another way than the direct step (a
         Climb-to-member's detour, which then steps to the goal itself)."""
-        self.bb = self.attach_blackboard_client(name=name, namespace=CLIMB)
+        self.bb = self.attach_blackboard_client(name=name, namespace=scoped(CLIMB))
         for key in ("route", "failure"):
             self.bb.register_key(key, access=Access.WRITE)
-        self.recognition = self.attach_blackboard_client(name=f"{name} reader", namespace=NAMESPACE)
+        self.recognition = self.attach_blackboard_client(
+            name=f"{name} reader", namespace=scoped(NAMESPACE)
+        )
         self.recognition.register_key("failure", access=Access.WRITE)
         self.climber: Climber | None = None
         self.kwargs: dict[str, Any] = {}
+        self.scope = current_scope()
+        """The tree's scope: the steps built as the route goes keep their keys in it."""
 
     def setup(self, **kwargs: Any) -> None:
         self.climber = climber_of(self.name, kwargs)
@@ -94,10 +100,13 @@ class ClimbRoute(py_trees.decorators.Decorator):
         self.here: str | None = None
         self.tries: dict[str, int] = {}
         self.target: str | None = None
-        self._swap(_PlanRoute("Plan the route"))
+        self._swap(lambda: _PlanRoute("Plan the route"))
 
-    def _swap(self, child: py_trees.behaviour.Behaviour) -> None:
-        """Put ``child`` in as the decorated subtree (set up like the rest of the tree)."""
+    def _swap(self, build: Callable[[], py_trees.behaviour.Behaviour]) -> None:
+        """Build a child in the tree's scope and put it in as the decorated subtree (set up
+        like the rest of the tree)."""
+        with tree_scope(self.scope):
+            child = build()
         for node in child.iterate():
             node.setup(**self.kwargs)
         child.parent = self
@@ -151,7 +160,7 @@ class ClimbRoute(py_trees.decorators.Decorator):
         self.target = member
         then = self.remaining[0] if self.remaining else (None, 0.5)
         self._swap(
-            create_climb_to_member(
+            lambda: create_climb_to_member(
                 f"Climb to {member}",
                 member=member,
                 at=t,
@@ -197,7 +206,8 @@ class ClimbRoute(py_trees.decorators.Decorator):
             self.avoid.append((self.here, member))
         log.info("%s: %s failed (%s); opening and replanning", self.name, member, reason)
         self.target = None
-        self._swap(Release("Open to replan", timeout_s=float(self.step.get("timeout_s", 30.0))))
+        timeout_s = float(self.step.get("timeout_s", 30.0))
+        self._swap(lambda: Release("Open to replan", timeout_s=timeout_s))
         self.feedback_message = f"{member} failed: replanning"
         return Status.RUNNING
 

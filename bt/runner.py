@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import logging
+import uuid
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +23,7 @@ import py_trees
 from py_trees.common import Status
 
 from trusstouch.bt.behaviours import NAMESPACE
-from trusstouch.bt.blackboard import owned, read, reader, reset
+from trusstouch.bt.blackboard import owned, read, reader, reset, scope_for, scoped, tree_scope
 from trusstouch.bt.climb import CLIMB
 from trusstouch.bt.missions import Mission, build_tree
 from trusstouch.skills.climber_interface import Climber
@@ -46,8 +47,8 @@ class RunResult:
     """The mission's own blackboard keys (outside ``/recognise_beam``) at the end."""
 
 
-def _belief_snapshot(bb: py_trees.blackboard.Blackboard) -> dict[str, Any] | None:
-    rec = bb.storage.get(f"{NAMESPACE}/recogniser")
+def _belief_snapshot(rec: Any) -> dict[str, Any] | None:
+    """The recogniser's belief now, in brief."""
     if rec is None or not rec.grasps:
         return None
     step = rec.result.history[-1]
@@ -128,11 +129,45 @@ def check_climber_log(entries: Iterable[dict[str, Any]]) -> list[str]:
     return problems
 
 
+class StatusChanges(py_trees.visitors.VisitorBase):
+    """The nodes whose status a tick changed, from py_trees' visitor hook rather than a walk
+    of the whole tree: the nodes the tick visited, and those it (or a stop between ticks)
+    may have reset, which are the ones that were not INVALID."""
+
+    def __init__(self) -> None:
+        super().__init__(full=False)
+        self.visited: list[py_trees.behaviour.Behaviour] = []
+        self.last: dict[uuid.UUID, str] = {}
+        self.live: dict[uuid.UUID, py_trees.behaviour.Behaviour] = {}
+
+    def run(self, behaviour: py_trees.behaviour.Behaviour) -> None:
+        self.visited.append(behaviour)
+
+    def take(self) -> list[dict[str, str]]:
+        """``{node, status, message}`` for each node whose status changed since the last
+        call, in the order the tick visited them."""
+        candidates = {n.id: n for n in self.visited}
+        candidates.update((k, v) for k, v in self.live.items() if k not in candidates)
+        self.visited = []
+        out = []
+        for key, node in candidates.items():
+            status = node.status.value
+            if self.last.get(key, Status.INVALID.value) != status:
+                self.last[key] = status
+                out.append({"node": node.name, "status": status, "message": node.feedback_message})
+            if node.status is Status.INVALID:
+                self.live.pop(key, None)
+            else:
+                self.live[key] = node
+        return out
+
+
 class MissionRun:
     """A mission's tree ticked one step at a time, so that a loop can interleave other work
     (the ground-station link) and pause or abort it. Set up with ``drivers`` (``gripper=``,
     and ``climber=`` on a climbing robot); each tick's changed nodes and belief go to every
-    sink (a JSONL log, a zenoh publisher)."""
+    sink (a JSONL log, a zenoh publisher). The tree's keys are in ``scope`` (by default
+    named after the mission: ``bt.blackboard``); ``results`` are given without it."""
 
     def __init__(
         self,
@@ -142,20 +177,30 @@ class MissionRun:
         clock: Callable[[], float],
         sinks: Sequence[Sink] = (),
         max_s: float = 600.0,
+        scope: str | None = None,
     ) -> None:
         self.clock, self.sinks, self.max_s = clock, sinks, max_s
         self.start = clock()
-        self.root = build_tree(mission)
+        with tree_scope(scope_for(mission.name) if scope is None else scope) as self.scope:
+            self.root = build_tree(mission)
         reset(self.root)
-        self.reader = reader("Mission run", FAILURES)
+        self.reader = reader(
+            "Mission run", [self.key(k) for k in (*FAILURES, f"{NAMESPACE}/recogniser")]
+        )
         self.tree = py_trees.trees.BehaviourTree(self.root)
+        self.changes = StatusChanges()
+        if sinks:
+            self.tree.add_visitor(self.changes)
         self.tree.setup(clock=clock, model=model, **drivers)
         self.ticks = 0
-        self._last: dict[Any, str] = {}
         self.climber: Climber | None = drivers.get("climber")
         self._climber_logged: dict[str, Any] | None = None
         self._result: RunResult | None = None
         self._log()  # tick 0: the climber's state at the start
+
+    def key(self, key: str) -> str:
+        """A key of the mission (``/climb/steps``) as it is on the blackboard."""
+        return scoped(key, self.scope)
 
     @property
     def progress(self) -> int:
@@ -177,7 +222,7 @@ class MissionRun:
         if self.root.status is Status.SUCCESS:
             return self._finish("SUCCESS", "mission complete")
         if self.root.status is Status.FAILURE:
-            failure = next(filter(None, (read(self.reader, k) for k in FAILURES)), None)
+            failure = next(filter(None, (read(self.reader, self.key(k)) for k in FAILURES)), None)
             return self._finish("FAILURE", str(failure or self.root.feedback_message))
         return None
 
@@ -202,14 +247,7 @@ class MissionRun:
     def _log(self) -> None:
         if not self.sinks:
             return  # nothing to log to: no state queries (a zenoh climber's are round trips)
-        changed = []
-        for node in self.root.iterate():
-            status = node.status.value
-            if self.ticks and self._last.get(node.id) != status:
-                self._last[node.id] = status
-                changed.append(
-                    {"node": node.name, "status": status, "message": node.feedback_message}
-                )
+        changed = self.changes.take() if self.ticks else []
         climber = self._climber_state()
         climber_changed = climber != self._climber_logged
         if changed or climber_changed:
@@ -217,7 +255,7 @@ class MissionRun:
                 "tick": self.ticks,
                 "time_s": round(self.clock() - self.start, 3),
                 "changed": changed,
-                "belief": _belief_snapshot(py_trees.blackboard.Blackboard()),
+                "belief": _belief_snapshot(read(self.reader, self.key(f"{NAMESPACE}/recogniser"))),
             }
             if climber_changed:
                 entry["climber"] = self._climber_logged = climber
@@ -227,8 +265,11 @@ class MissionRun:
     def _finish(self, status: str, reason: str) -> RunResult:
         self._log()  # what stopping the tree changed (an abort, running out of time)
         storage = py_trees.blackboard.Blackboard.storage
+        inside = len(self.scope)
         results = {
-            k: _jsonable(storage[k]) for k in owned(self.root) if not k.startswith(NAMESPACE)
+            k[inside:]: _jsonable(storage[k])
+            for k in owned(self.root)
+            if not k[inside:].startswith(NAMESPACE)
         }
         self.tree.shutdown()
         self._result = RunResult(status, reason, self.ticks, self.clock() - self.start, results)

@@ -1,14 +1,26 @@
-"""A tree resets only its own keys: what another tree in the process keeps stays."""
+"""Each tree keeps its keys in its own scope and resets only its own keys: what another
+tree in the process keeps stays."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import py_trees
+import pytest
 
-from trusstouch.bt.blackboard import owned, read, reader, reset
+from trusstouch.bt.blackboard import (
+    declared,
+    owned,
+    read,
+    reader,
+    reset,
+    scope_for,
+    scoped,
+    tree_scope,
+)
 from trusstouch.bt.missions import build_tree, load_mission
 from trusstouch.bt.route import create_climb_route
+from trusstouch.skills.errors import InputError
 
 MISSIONS = Path(__file__).parents[1] / "missions"
 
@@ -38,3 +50,39 @@ def test_a_route_owns_the_keys_its_steps_will_write() -> None:
     reset(route)
     client = reader("test", ["/climb/steps"])
     assert read(client, "/climb/steps", "gone") == "gone"
+
+
+def test_trees_in_their_own_scopes_share_no_key() -> None:
+    """The same mission twice in one process: each tree's keys are under its scope, and
+    resetting one leaves the other's alone."""
+    store = py_trees.blackboard.Blackboard
+    mission = load_mission(MISSIONS / "tower_inspection.yaml")
+    with tree_scope("/robot_a") as scope:
+        a = build_tree(mission)
+    with tree_scope("/robot_b"):
+        b = build_tree(mission)
+    assert scope == "/robot_a"
+    keys_a, keys_b = declared(a)[0], declared(b)[0]
+    assert "/robot_a/climb/steps" in keys_a
+    assert keys_a.isdisjoint(keys_b)
+    assert {k.removeprefix("/robot_a") for k in keys_a} == {
+        k.removeprefix("/robot_b") for k in keys_b
+    }
+    store.set("/robot_a/climb/steps", ["a's step"])
+    store.set("/robot_b/climb/steps", ["b's step"])
+    reset(a)
+    assert "/robot_a/climb/steps" not in store.storage
+    assert store.get("/robot_b/climb/steps") == ["b's step"]
+    reset(b)
+
+
+def test_a_route_builds_its_steps_in_its_own_scope() -> None:
+    with tree_scope("/robot_a"):
+        route = create_climb_route(goal="h1.0")
+    assert scope_for("tower inspection #2") == "/tower_inspection_2"
+    assert "/robot_a/climb/route" in declared(route)[0]
+    assert route.scope == "/robot_a"  # what it builds as it climbs goes there too
+    assert scoped("/climb/steps", "/robot_a") == "/robot_a/climb/steps"
+    for bad in ("robot", "/robot/", "/a b"):
+        with pytest.raises(InputError, match="tree scope"), tree_scope(bad):
+            pass

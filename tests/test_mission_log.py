@@ -12,10 +12,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import py_trees
 import pytest
 
 from trusstouch.bt.missions import route_targets
-from trusstouch.bt.runner import check_climber_log, jsonl_sink, read_log
+from trusstouch.bt.runner import StatusChanges, check_climber_log, jsonl_sink, read_log
 from trusstouch.cli.compose import run_mission
 from trusstouch.cli.main import main
 from trusstouch.cli.mission_commands import load_checked_mission
@@ -158,3 +159,22 @@ def test_a_fault_from_the_mission_file_fails_the_step_and_the_report_shows_it(
     expected = [by_name[m].point(t or 0.5) for m, t in route[k:]]
     assert np.allclose(rest[1:], expected)
     assert (tmp_path / "report" / "tower_path.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_change_log_follows_ticks_and_stops_without_walking_the_tree() -> None:
+    """Visited nodes and the ones a stop resets are logged; a node never ticked is not."""
+    running = py_trees.behaviours.Running(name="Hold on")
+    done = py_trees.behaviours.Success(name="Done")
+    never = py_trees.behaviours.Success(name="Never ticked")
+    root = py_trees.composites.Sequence("Mission", memory=True, children=[done, running, never])
+    tree = py_trees.trees.BehaviourTree(root)
+    changes = StatusChanges()
+    tree.add_visitor(changes)
+    tree.tick()
+    first = {(c["node"], c["status"]) for c in changes.take()}
+    assert first == {("Done", "SUCCESS"), ("Hold on", "RUNNING"), ("Mission", "RUNNING")}
+    tree.tick()
+    assert changes.take() == []  # nothing changed
+    root.stop(py_trees.common.Status.INVALID)  # an abort, between ticks
+    stopped = {(c["node"], c["status"]) for c in changes.take()}
+    assert stopped == {("Done", "INVALID"), ("Hold on", "INVALID"), ("Mission", "INVALID")}
