@@ -56,6 +56,7 @@ from trusstouch.skills.schema import (
     Loc,
     SchemaError,
     Strict,
+    expect_schema,
     load_yaml,
     message,
     validate,
@@ -294,6 +295,7 @@ def _skill_problems(
 def load_mission(path: str | Path, skills: dict[str, Callable[..., Any]] | None = None) -> Mission:
     """Read and validate a mission file; :class:`MissionError` lists every problem."""
     doc = load_yaml(path, MissionError)
+    expect_schema(doc, "trusstouch-mission/1", "a mission file", MissionError)
     skills = registered_skills() if skills is None else skills
     spec = validate(MissionFile, doc, MissionError, context={"skills": skills})
     problems = sorted(

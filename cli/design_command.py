@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
@@ -12,7 +11,7 @@ from tqdm import tqdm
 from trusstouch.designer.linsolve import SOLVER_NAMES
 from trusstouch.designer.state import IterationRecord
 from trusstouch.skills.errors import InputError
-from trusstouch.studies.design_run import CASES, DesignRequest, run_design
+from trusstouch.studies.design_run import CASES, DesignRequest, load_request, run_design
 
 
 def add_design_parser(sub: Any) -> None:
@@ -45,11 +44,7 @@ def add_design_parser(sub: Any) -> None:
 
 def _request(args: argparse.Namespace) -> DesignRequest:
     if args.request is not None:
-        try:
-            doc = json.loads(args.request.read_text())
-        except json.JSONDecodeError as e:
-            raise InputError(f"{args.request}: not JSON ({e})") from e
-        return DesignRequest.from_dict(doc)
+        return load_request(args.request)
     options: dict[str, Any] = {
         k: v
         for k, v in {

@@ -6,79 +6,44 @@ closed interval ``[lo, hi]``; an omitted axis spans the whole domain. A box sele
 nodes lying in it (supports, ports) or the elements whose centres lie in it (passive and
 stiff regions): ``{"x": [0, 0]}`` is the left edge's nodes, ``{"x": [0, 10], "y": [0, 5]}``
 the 10 x 5 elements in that corner.
+
+A problem's rules are one model, :class:`ProblemSpec` (the schema layer): a problem read
+from a file or a payload is checked by it, and so is one built in code, so every error
+names the key at fault (``problem: supports[0].box.x: ...``).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Annotated, Any, Literal, Self
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import (
+    AfterValidator,
+    BeforeValidator,
+    Field,
+    StrictFloat,
+    StrictInt,
+    field_validator,
+    model_validator,
+)
 
-from trusstouch.skills.errors import InputError
+from trusstouch.skills.schema import Loc, SchemaError, Strict, invalid, validate_data
 
-AXES = ("x", "y", "z")
-OPTIMISERS = ("oc", "mma")
+Axis = Literal["x", "y", "z"]
+AXES: tuple[Axis, ...] = ("x", "y", "z")
 _TOL = 1e-9
-# Scalar fields and their admissible ranges: (lo, lo allowed, hi, hi allowed).
-_SCALARS: dict[str, tuple[float, bool, float, bool]] = {
-    "volfrac": (0.0, False, 1.0, False),
-    "rmin": (0.0, False, math.inf, False),
-    "penal": (1.0, True, math.inf, False),
-    "nu": (-1.0, False, 0.5, False),
-    "e0": (0.0, False, math.inf, False),
-    "e_min": (0.0, False, math.inf, False),
-    "move": (0.0, False, 1.0, True),
-    "tol": (0.0, True, math.inf, False),
-}
+_SCALARS = ("volfrac", "rmin", "penal", "nu", "e0", "e_min", "move", "tol")
+Found = list[tuple[Loc, str]]
+"""Problems found by a check: each key path (relative to what was checked) and its text."""
 
 
-class ProblemError(InputError):
-    """A design request that cannot be solved; the message names the offending field."""
-
-
-def _fail(where: str, message: str) -> ProblemError:
-    return ProblemError(f"{where}: {message}")
-
-
-def _number(value: object, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise _fail(where, f"expected a finite number, got {value!r}")
-    return float(value)
-
-
-def _integer(value: object, where: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise _fail(where, f"expected an integer, got {value!r}")
-    return value
-
-
-def _numbers(value: object, where: str) -> tuple[float, ...]:
-    if isinstance(value, str) or not isinstance(value, Sequence):
-        raise _fail(where, f"expected a list of numbers, got {value!r}")
-    return tuple(_number(v, f"{where}[{i}]") for i, v in enumerate(value))
-
-
-def _mapping(value: object, where: str, required: set[str], optional: set[str]) -> dict[str, Any]:
-    """``value`` as a dict with exactly the allowed keys."""
-    if not isinstance(value, Mapping):
-        raise _fail(where, f"expected an object, got {value!r}")
-    unknown = set(value) - required - optional
-    if unknown:
-        raise _fail(where, f"unknown field(s) {sorted(map(str, unknown))}")
-    missing = required - set(value)
-    if missing:
-        raise _fail(where, f"missing field(s) {sorted(missing)}")
-    return dict(value)
-
-
-def _list(value: object, where: str) -> list[Any]:
-    if isinstance(value, str) or not isinstance(value, Sequence):
-        raise _fail(where, f"expected a list, got {value!r}")
-    return list(value)
+class ProblemError(SchemaError):
+    """A design request that cannot be solved; each line names the offending key."""
 
 
 @dataclass(frozen=True)
@@ -106,38 +71,25 @@ class Box:
             range(math.ceil(lo - 0.5 - _TOL), math.floor(hi - 0.5 + _TOL) + 1) for lo, hi in spans
         )
 
-    def check(self, shape: tuple[int, ...], where: str, *, elements: bool) -> None:
-        """Raise unless the box lies in the domain and selects at least one node (element)."""
+    def problems(self, shape: tuple[int, ...], *, elements: bool) -> Found:
+        """Why the box does not lie in the domain or selects no node (element), if so."""
+        found: Found = []
         for k, span in enumerate((self.x, self.y, self.z)):
             if span is None:
                 continue
             if k >= len(shape):
-                raise _fail(f"{where}.{AXES[k]}", f"axis not in a {len(shape)}D domain")
-            lo, hi = span
-            if lo > hi:
-                raise _fail(f"{where}.{AXES[k]}", f"lower bound {lo} exceeds upper bound {hi}")
-            if lo < -_TOL or hi > shape[k] + _TOL:
-                raise _fail(
-                    f"{where}.{AXES[k]}", f"[{lo}, {hi}] lies outside the domain [0, {shape[k]}]"
-                )
+                found.append(((AXES[k],), f"axis not in a {len(shape)}D domain"))
+            elif span[0] < -_TOL or span[1] > shape[k] + _TOL:
+                where = f"[{span[0]}, {span[1]}] lies outside the domain [0, {shape[k]}]"
+                found.append(((AXES[k],), where))
         ranges = self.element_ranges(shape) if elements else self.node_ranges(shape)
-        if any(len(r) == 0 for r in ranges):
-            raise _fail(where, f"selects no {'elements' if elements else 'nodes'}")
+        if not found and any(len(r) == 0 for r in ranges):
+            found.append(((), f"selects no {'elements' if elements else 'nodes'}"))
+        return found
 
     def to_dict(self) -> dict[str, list[float]]:
         spans = zip(AXES, (self.x, self.y, self.z), strict=True)
         return {a: list(s) for a, s in spans if s is not None}
-
-    @classmethod
-    def from_dict(cls, d: object, where: str) -> Box:
-        m = _mapping(d, where, set(), set(AXES))
-        spans: dict[str, tuple[float, float]] = {}
-        for axis, value in m.items():
-            span = _numbers(value, f"{where}.{axis}")
-            if len(span) != 2:
-                raise _fail(f"{where}.{axis}", f"expected [lo, hi], got {value!r}")
-            spans[axis] = (span[0], span[1])
-        return cls(**spans)
 
 
 @dataclass(frozen=True)
@@ -149,12 +101,6 @@ class Support:
 
     def to_dict(self) -> dict[str, Any]:
         return {"box": self.box.to_dict(), "fix": list(self.fix)}
-
-    @classmethod
-    def from_dict(cls, d: object, where: str) -> Support:
-        m = _mapping(d, where, {"box", "fix"}, set())
-        fix = _list(m["fix"], f"{where}.fix")
-        return cls(Box.from_dict(m["box"], f"{where}.box"), tuple(fix))
 
 
 @dataclass(frozen=True)
@@ -169,26 +115,16 @@ class Port:
     direction: tuple[float, ...]
     spring: float
 
-    def check(self, shape: tuple[int, ...], where: str) -> None:
-        self.box.check(shape, f"{where}.box", elements=False)
+    def problems(self, shape: tuple[int, ...]) -> Found:
+        """Why the port does not fit the domain, if it does not."""
+        found: Found = [(("box", *at), m) for at, m in self.box.problems(shape, elements=False)]
         if len(self.direction) != len(shape):
-            raise _fail(f"{where}.direction", f"expected {len(shape)} components")
-        if math.hypot(*self.direction) == 0.0:
-            raise _fail(f"{where}.direction", "must not be zero")
-        if self.spring < 0.0:
-            raise _fail(f"{where}.spring", f"must be >= 0, got {self.spring}")
+            n = len(self.direction)
+            found.append((("direction",), f"expected {len(shape)} components, got {n}"))
+        return found
 
     def to_dict(self) -> dict[str, Any]:
         return {"box": self.box.to_dict(), "direction": list(self.direction), "spring": self.spring}
-
-    @classmethod
-    def from_dict(cls, d: object, where: str) -> Port:
-        m = _mapping(d, where, {"box", "direction", "spring"}, set())
-        return cls(
-            Box.from_dict(m["box"], f"{where}.box"),
-            _numbers(m["direction"], f"{where}.direction"),
-            _number(m["spring"], f"{where}.spring"),
-        )
 
 
 @dataclass(frozen=True)
@@ -199,12 +135,6 @@ class InputPort(Port):
 
     def to_dict(self) -> dict[str, Any]:
         return super().to_dict() | {"force": self.force}
-
-    @classmethod
-    def from_dict(cls, d: object, where: str) -> InputPort:
-        m = _mapping(d, where, {"box", "direction", "spring", "force"}, set())
-        port = Port.from_dict({k: m[k] for k in ("box", "direction", "spring")}, where)
-        return cls(port.box, port.direction, port.spring, _number(m["force"], f"{where}.force"))
 
 
 @dataclass(frozen=True)
@@ -217,11 +147,6 @@ class StiffRegion:
     def to_dict(self) -> dict[str, Any]:
         return {"box": self.box.to_dict(), "alpha": self.alpha}
 
-    @classmethod
-    def from_dict(cls, d: object, where: str) -> StiffRegion:
-        m = _mapping(d, where, {"box", "alpha"}, set())
-        return cls(Box.from_dict(m["box"], f"{where}.box"), _number(m["alpha"], f"{where}.alpha"))
-
 
 @dataclass(frozen=True)
 class Symmetry:
@@ -233,13 +158,6 @@ class Symmetry:
 
     def to_dict(self) -> dict[str, str]:
         return {"axis": self.axis, "side": self.side}
-
-    @classmethod
-    def from_dict(cls, d: object, where: str) -> Symmetry:
-        m = _mapping(d, where, {"axis", "side"}, set())
-        if m["side"] not in ("min", "max"):
-            raise _fail(f"{where}.side", f"expected 'min' or 'max', got {m['side']!r}")
-        return cls(m["axis"], m["side"])
 
     def box(self, shape: tuple[int, ...]) -> Box:
         """The plane as a box of nodes."""
@@ -264,7 +182,7 @@ class DesignProblem:
     ``rmin`` is the filter radius in element units, ``e0``/``e_min`` the solid and void
     moduli of modified SIMP with exponent ``penal``; ``move`` is the optimiser's move limit
     per iteration and ``tol`` the convergence bound on the largest change of a design
-    variable.
+    variable. A problem built in code is checked by :class:`ProblemSpec` like one read.
     """
 
     shape: tuple[int, ...]
@@ -287,53 +205,7 @@ class DesignProblem:
     max_iter: int = 200
 
     def __post_init__(self) -> None:
-        self._check_settings()
-        dim = len(self.shape)
-        for i, s in enumerate(self.supports):
-            s.box.check(self.shape, f"supports[{i}].box", elements=False)
-            if not s.fix or any(a not in AXES[:dim] for a in s.fix):
-                raise _fail(f"supports[{i}].fix", f"expected components of {AXES[:dim]}")
-        self.input_port.check(self.shape, "input_port")
-        if self.input_port.force == 0.0:
-            raise _fail("input_port.force", "must not be zero")
-        self.output_port.check(self.shape, "output_port")
-        for name in ("passive_solid", "passive_void"):
-            for i, b in enumerate(getattr(self, name)):
-                b.check(self.shape, f"{name}[{i}]", elements=True)
-        for i, r in enumerate(self.stiff):
-            r.box.check(self.shape, f"stiff[{i}].box", elements=True)
-            if r.alpha <= 0.0:
-                raise _fail(f"stiff[{i}].alpha", f"must be > 0, got {r.alpha}")
-        if self.symmetry is not None and self.symmetry.axis not in AXES[:dim]:
-            raise _fail("symmetry.axis", f"expected one of {AXES[:dim]}")
-        self._check_volume()
-
-    def _check_settings(self) -> None:
-        if len(self.shape) not in (2, 3) or any(n < 1 for n in self.shape):
-            raise _fail("shape", f"expected 2 or 3 positive element counts, got {self.shape}")
-        if not self.supports:
-            raise _fail("supports", "at least one support is needed")
-        for name, (lo, lo_ok, hi, hi_ok) in _SCALARS.items():
-            v = getattr(self, name)
-            if not ((lo < v or (lo_ok and v == lo)) and (v < hi or (hi_ok and v == hi))):
-                interval = f"{'[' if lo_ok else '('}{lo}, {hi}{']' if hi_ok else ')'}"
-                raise _fail(name, f"{v} not in {interval}")
-        if self.e_min >= self.e0:
-            raise _fail("e_min", f"must be below e0 = {self.e0}, got {self.e_min}")
-        if self.optimiser not in OPTIMISERS:
-            raise _fail("optimiser", f"unknown optimiser {self.optimiser!r}, expected {OPTIMISERS}")
-        if self.max_iter < 1:
-            raise _fail("max_iter", f"must be >= 1, got {self.max_iter}")
-
-    def _check_volume(self) -> None:
-        solid = element_mask(self.passive_solid, self.shape)
-        void = element_mask(self.passive_void, self.shape)
-        if (solid & void).any():
-            raise _fail("passive_void", "overlaps passive_solid")
-        if solid.mean() >= self.volfrac:
-            raise _fail("volfrac", "the passive solid alone fills the volume limit")
-        if 1.0 - void.mean() <= self.volfrac:
-            raise _fail("volfrac", "the passive void leaves no room below the volume limit")
+        validate_data(ProblemSpec, self.to_dict(), "problem", ProblemError)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON types; :meth:`from_dict` of it gives back an equal problem."""
@@ -355,27 +227,192 @@ class DesignProblem:
     def from_dict(cls, d: object) -> DesignProblem:
         """Build and validate a problem from a JSON-like dict (the form of :meth:`to_dict`);
         fields other than the shape, supports and ports are optional."""
-        required = {"shape", "supports", "input_port", "output_port"}
-        optional = {*_SCALARS, "passive_solid", "passive_void", "stiff", "symmetry"}
-        m = _mapping(d, "problem", required, optional | {"optimiser", "max_iter"})
-        kw: dict[str, Any] = {name: _number(m[name], name) for name in _SCALARS if name in m}
-        shape = _list(m["shape"], "shape")
-        kw["shape"] = tuple(_integer(v, f"shape[{i}]") for i, v in enumerate(shape))
-        supports = _list(m["supports"], "supports")
-        kw["supports"] = tuple(
-            Support.from_dict(s, f"supports[{i}]") for i, s in enumerate(supports)
-        )
-        kw["input_port"] = InputPort.from_dict(m["input_port"], "input_port")
-        kw["output_port"] = Port.from_dict(m["output_port"], "output_port")
+        return validate_data(ProblemSpec, d, "problem", ProblemError).build()
+
+
+# -- the schema: what a problem's keys take ---------------------------------------------
+_DEFAULT: dict[str, Any] = {f.name: f.default for f in dataclasses.fields(DesignProblem)}
+
+
+def _two(span: Any) -> Any:
+    if not isinstance(span, list | tuple) or len(span) != 2:
+        raise ValueError(f"expected [lo, hi], got {span!r}")
+    return span
+
+
+def _ordered(span: tuple[float, float]) -> tuple[float, float]:
+    if span[0] > span[1]:
+        raise ValueError(f"lower bound {span[0]} exceeds upper bound {span[1]}")
+    return span
+
+
+def _not_zero(force: float) -> float:
+    if force == 0.0:
+        raise ValueError("must not be zero")
+    return force
+
+
+def _not_null(direction: list[float]) -> list[float]:
+    if math.hypot(*direction) == 0.0:
+        raise ValueError("must not be zero")
+    return direction
+
+
+Span = Annotated[tuple[StrictFloat, StrictFloat], BeforeValidator(_two), AfterValidator(_ordered)]
+"""A closed interval ``[lo, hi]`` along one axis."""
+
+
+class BoxSpec(Strict):
+    """A box: ``[lo, hi]`` for each axis given, the whole extent for one omitted."""
+
+    x: Span | None = None
+    y: Span | None = None
+    z: Span | None = None
+
+    def build(self) -> Box:
+        return Box(self.x, self.y, self.z)
+
+
+class SupportSpec(Strict):
+    """A support: the nodes of ``box`` with the components ``fix`` held."""
+
+    box: BoxSpec
+    fix: list[Axis]
+
+    def build(self) -> Support:
+        return Support(self.box.build(), tuple(self.fix))
+
+
+class PortSpec(Strict):
+    """A port: the nodes of ``box``, a non-zero ``direction`` and a spring."""
+
+    box: BoxSpec
+    direction: Annotated[list[StrictFloat], AfterValidator(_not_null)]
+    spring: Annotated[StrictFloat, Field(ge=0.0)]
+
+    def build(self) -> Port:
+        return Port(self.box.build(), tuple(self.direction), self.spring)
+
+
+class InputPortSpec(PortSpec):
+    """The input port: a port and the non-zero ``force`` on it."""
+
+    force: Annotated[StrictFloat, AfterValidator(_not_zero)]
+
+    def build(self) -> InputPort:
+        return InputPort(self.box.build(), tuple(self.direction), self.spring, self.force)
+
+
+class StiffSpec(Strict):
+    """A stiffer region: the elements of ``box``, ``alpha`` (> 0) times as stiff."""
+
+    box: BoxSpec
+    alpha: Annotated[StrictFloat, Field(gt=0.0)]
+
+    def build(self) -> StiffRegion:
+        return StiffRegion(self.box.build(), self.alpha)
+
+
+class SymmetrySpec(Strict):
+    """The symmetry plane: an axis and the face (``min`` or ``max``) it lies on."""
+
+    axis: Axis
+    side: Literal["min", "max"]
+
+    def build(self) -> Symmetry:
+        return Symmetry(self.axis, self.side)
+
+
+class ProblemSpec(Strict):
+    """A design problem's keys (:meth:`DesignProblem.to_dict`'s form) and their rules."""
+
+    shape: list[Annotated[StrictInt, Field(ge=1)]]
+    supports: list[SupportSpec]
+    input_port: InputPortSpec
+    output_port: PortSpec
+    volfrac: Annotated[StrictFloat, Field(gt=0.0, lt=1.0)] = _DEFAULT["volfrac"]
+    rmin: Annotated[StrictFloat, Field(gt=0.0)] = _DEFAULT["rmin"]
+    penal: Annotated[StrictFloat, Field(ge=1.0)] = _DEFAULT["penal"]
+    nu: Annotated[StrictFloat, Field(gt=-1.0, lt=0.5)] = _DEFAULT["nu"]
+    e0: Annotated[StrictFloat, Field(gt=0.0)] = _DEFAULT["e0"]
+    e_min: Annotated[StrictFloat, Field(gt=0.0)] = _DEFAULT["e_min"]
+    move: Annotated[StrictFloat, Field(gt=0.0, le=1.0)] = _DEFAULT["move"]
+    tol: Annotated[StrictFloat, Field(ge=0.0)] = _DEFAULT["tol"]
+    passive_solid: list[BoxSpec] = Field(default_factory=list)
+    passive_void: list[BoxSpec] = Field(default_factory=list)
+    stiff: list[StiffSpec] = Field(default_factory=list)
+    symmetry: SymmetrySpec | None = None
+    optimiser: Literal["oc", "mma"] = "oc"
+    max_iter: Annotated[StrictInt, Field(ge=1)] = _DEFAULT["max_iter"]
+
+    @field_validator("shape")
+    @classmethod
+    def _two_or_three(cls, shape: list[int]) -> list[int]:
+        if len(shape) not in (2, 3):
+            raise ValueError(f"expected 2 or 3 element counts, got {len(shape)}")
+        return shape
+
+    @field_validator("supports")
+    @classmethod
+    def _some(cls, supports: list[SupportSpec]) -> list[SupportSpec]:
+        if not supports:
+            raise ValueError("at least one support is needed")
+        return supports
+
+    @model_validator(mode="after")
+    def _fits_the_domain(self) -> Self:
+        """The rules that need the domain's shape or several keys, each at its key."""
+        shape, axes = tuple(self.shape), AXES[: len(self.shape)]
+        found: Found = []
+
+        def under(prefix: Loc, sub: Found) -> None:
+            found.extend(((*prefix, *at), m) for at, m in sub)
+
+        for i, s in enumerate(self.supports):
+            under(("supports", i, "box"), s.box.build().problems(shape, elements=False))
+            if not s.fix or any(a not in axes for a in s.fix):
+                found.append((("supports", i, "fix"), f"expected components of {axes}"))
+        under(("input_port",), self.input_port.build().problems(shape))
+        under(("output_port",), self.output_port.build().problems(shape))
         for name in ("passive_solid", "passive_void"):
-            boxes = _list(m.get(name, []), name)
-            kw[name] = tuple(Box.from_dict(b, f"{name}[{i}]") for i, b in enumerate(boxes))
-        stiff = _list(m.get("stiff", []), "stiff")
-        kw["stiff"] = tuple(StiffRegion.from_dict(r, f"stiff[{i}]") for i, r in enumerate(stiff))
-        if m.get("symmetry") is not None:
-            kw["symmetry"] = Symmetry.from_dict(m["symmetry"], "symmetry")
-        if "optimiser" in m:
-            kw["optimiser"] = m["optimiser"]
-        if "max_iter" in m:
-            kw["max_iter"] = _integer(m["max_iter"], "max_iter")
-        return cls(**kw)
+            for i, b in enumerate(getattr(self, name)):
+                under((name, i), b.build().problems(shape, elements=True))
+        for i, r in enumerate(self.stiff):
+            under(("stiff", i, "box"), r.box.build().problems(shape, elements=True))
+        if self.symmetry is not None and self.symmetry.axis not in axes:
+            found.append((("symmetry", "axis"), f"expected one of {axes}"))
+        if self.e_min >= self.e0:
+            found.append((("e_min",), f"must be below e0 = {self.e0}, got {self.e_min}"))
+        found = found or self._volume_problems()  # the masks need every box in the domain
+        if found:
+            raise invalid("problem", found)
+        return self
+
+    def _volume_problems(self) -> Found:
+        """The passive regions against each other and the volume limit."""
+        shape = tuple(self.shape)
+        solid = element_mask([b.build() for b in self.passive_solid], shape)
+        void = element_mask([b.build() for b in self.passive_void], shape)
+        if (solid & void).any():
+            return [(("passive_void",), "overlaps passive_solid")]
+        if solid.mean() >= self.volfrac:
+            return [(("volfrac",), "the passive solid alone fills the volume limit")]
+        if 1.0 - void.mean() <= self.volfrac:
+            return [(("volfrac",), "the passive void leaves no room below the volume limit")]
+        return []
+
+    def build(self) -> DesignProblem:
+        """The problem these keys describe."""
+        return DesignProblem(
+            shape=tuple(self.shape),
+            supports=tuple(s.build() for s in self.supports),
+            input_port=self.input_port.build(),
+            output_port=self.output_port.build(),
+            **{name: getattr(self, name) for name in _SCALARS},
+            passive_solid=tuple(b.build() for b in self.passive_solid),
+            passive_void=tuple(b.build() for b in self.passive_void),
+            stiff=tuple(r.build() for r in self.stiff),
+            symmetry=None if self.symmetry is None else self.symmetry.build(),
+            optimiser=self.optimiser,
+            max_iter=self.max_iter,
+        )

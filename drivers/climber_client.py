@@ -15,9 +15,11 @@ import zenoh
 
 from trusstouch.drivers import keys
 from trusstouch.drivers.gripper_client import ZenohGripper, ZenohRequest
+from trusstouch.drivers.protocol import ClimberStateReply
 from trusstouch.drivers.session import Closeable, TlsFiles, open_session
 from trusstouch.skills.climbing_safety import ClimbState
 from trusstouch.skills.gripper_interface import RequestState
+from trusstouch.skills.schema import validate_data
 
 QUERY_TIMEOUT_S = 30.0
 """Planning the turns round a member can take a while on the node."""
@@ -61,21 +63,24 @@ class ZenohClimber(Closeable):
             raise ClimberUnavailable(f"climber {self.robot}: {op}: {req.error or 'no reply'}")
         return req.body
 
-    def _climber(self) -> dict[str, Any]:
-        c = self._query("state")["climber"]
-        return {"root": int(c["root"]), "holding": c["holding"], "secure": c["secure"]}
+    def _climber(self) -> ClimberStateReply:
+        """The node's climbing state; a malformed one is no answer (the safety rule then
+        refuses to open a gripper)."""
+
+        def malformed(problems: list[str]) -> ClimberUnavailable:
+            return ClimberUnavailable(f"climber {self.robot}: {'; '.join(problems)}")
+
+        reply = self._query("state").get("climber")
+        return validate_data(ClimberStateReply, reply, "malformed state reply", malformed)
 
     @property
     def root(self) -> int:
-        return int(self._climber()["root"])
+        return self._climber().root
 
     @property
     def state(self) -> ClimbState:
         c = self._climber()
-        return ClimbState(
-            (bool(c["holding"][0]), bool(c["holding"][1])),
-            (bool(c["secure"][0]), bool(c["secure"][1])),
-        )
+        return ClimbState(c.holding, c.secure)
 
     def gripper(self, end: int) -> ZenohGripper:
         return self.ends[end]

@@ -20,13 +20,12 @@ from trusstouch.designer.problem import ProblemError
 from trusstouch.designer.state import IterationRecord
 from trusstouch.drivers import keys
 from trusstouch.drivers.node import answer
-from trusstouch.drivers.protocol import ProtocolError, json_object
+from trusstouch.drivers.protocol import DESIGNER_OPS, ProtocolError, parse_designer_request
 from trusstouch.drivers.session import Closeable
 from trusstouch.studies.design_run import DesignRequest, run_design
 
 log = logging.getLogger(__name__)
 
-DESIGNER_OPS = ("design", "cancel", "status")
 Handler = Callable[[dict[str, Any], zenoh.Query], dict[str, Any] | None]
 
 
@@ -50,17 +49,17 @@ class DesignerNode(Closeable):
         self._done: list[str] = []
         handlers = {"design": self._design, "cancel": self._cancel, "status": self._status}
         self.queryables = [
-            session.declare_queryable(keys.designer_request(op), self._handler(handle))
-            for op, handle in handlers.items()
+            session.declare_queryable(keys.designer_request(op), self._handler(op, handlers[op]))
+            for op in DESIGNER_OPS
         ]
         self.token = session.liveliness().declare_token(keys.designer_alive())
         self._worker = threading.Thread(target=self._work, name="designer", daemon=True)
         self._worker.start()
 
     # -- requests ----------------------------------------------------------------------
-    def _handler(self, handle: Handler) -> Callable[[zenoh.Query], None]:
+    def _handler(self, op: str, handle: Handler) -> Callable[[zenoh.Query], None]:
         def on_query(query: zenoh.Query) -> None:
-            if answer(query, lambda payload: handle(json_object(payload), query)):
+            if answer(query, lambda payload: handle(parse_designer_request(op, payload), query)):
                 self.served += 1
             else:
                 self.refused += 1
@@ -84,9 +83,7 @@ class DesignerNode(Closeable):
         return None  # answered when the design ends
 
     def _cancel(self, body: dict[str, Any], query: zenoh.Query) -> dict[str, Any]:
-        job_id = body.get("job")
-        if set(body) != {"job"} or not isinstance(job_id, str):
-            raise ProtocolError("bad_payload", 'cancel takes {"job": id}')
+        job_id = body["job"]
         with self._lock:
             job = self._waiting.get(job_id)
             if job is None and self._running is not None and self._running.request.id == job_id:
@@ -97,8 +94,6 @@ class DesignerNode(Closeable):
         return {"ok": True, "job": job_id}
 
     def _status(self, body: dict[str, Any], query: zenoh.Query) -> dict[str, Any]:
-        if body:
-            raise ProtocolError("bad_payload", "status takes {}")
         with self._lock:
             return {
                 "ok": True,

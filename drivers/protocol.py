@@ -1,137 +1,219 @@
-"""The gripper protocol's payloads (JSON) and their validation.
+"""The gripper, simulator, climber and designer protocols' payloads (JSON) and their models.
 
-Requests are queries on ``.../gripper/<id>/request/<op>``; a reply carries
+Requests are queries on ``.../gripper/<id>/request/<op>`` (``sim/world/<op>``,
+``<robot>/climber/request/<op>``, ``designer/request/<op>``); a reply carries
 ``{"ok": true, "state": {...}, ...}``, an error reply ``{"code": ..., "message": ...}``.
-A malformed request gets an error reply and never stops the node.
+Each operation's payload is a model validated by the schema layer (a design request is
+the designer's own), so that a refusal names the request, the key and the problem
+(``rotate request: shift_deg: must be less than or equal to 360, got 1000.0``), all of
+them on one line. A malformed request gets an error reply and never stops the node.
 """
 
 from __future__ import annotations
 
 import json
-import math
-from typing import Any
+from collections.abc import Mapping
+from functools import partial
+from typing import Annotated, Any, Literal
 
 import numpy as np
+import pydantic
+from pydantic import (
+    BeforeValidator,
+    Field,
+    StrictBool,
+    StrictFloat,
+    StrictInt,
+    StrictStr,
+    field_validator,
+    model_validator,
+)
 
-from trusstouch.skills.errors import InputError
+from trusstouch.skills.schema import Document, SchemaError, Strict, problems, validate_data
 from trusstouch.skills.tactile import Observation
 
-OPS = ("grasp", "release", "rotate", "status", "calibrate")
-WORLD_OPS = ("load", "set_aoa", "reset")
-CLIMBER_OPS = ("move", "shift", "reachable", "state", "map", "route")
 MAX_PAYLOAD_BYTES = 64 * 1024
 MAX_SHIFT_DEG = 360.0
 
 
-class ProtocolError(InputError):
-    """A request the node refuses: ``code`` is machine-readable, the message says why."""
+class ProtocolError(SchemaError):
+    """A request (or reply) refused: ``code`` is machine-readable, the message says why, on
+    one line (several problems are joined by ``; ``)."""
 
-    def __init__(self, code: str, message: str) -> None:
-        super().__init__(message)
+    def __init__(self, code: str, problems: str | list[str]) -> None:
+        super().__init__(problems)
         self.code = code
+
+    def __str__(self) -> str:
+        return "; ".join(self.problems)
 
     def payload(self) -> str:
         return json.dumps({"code": self.code, "message": str(self)})
 
 
-def _number(body: dict[str, Any], key: str, limit: float) -> float:
-    v = body.get(key)
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        raise ProtocolError("bad_value", f"{key} must be a number")
-    if not math.isfinite(v) or abs(v) > limit:
-        raise ProtocolError("bad_value", f"{key} must be finite, within ±{limit}")
-    return float(v)
+def _name(v: Any) -> Any:
+    """A catalogue name may be a number (target set 1): it is taken as its text."""
+    return str(v) if isinstance(v, int) and not isinstance(v, bool) else v
+
+
+Angle = Annotated[StrictFloat, Field(ge=-MAX_SHIFT_DEG, le=MAX_SHIFT_DEG)]
+Fraction = Annotated[StrictFloat, Field(ge=0.0, le=1.0)]
+"""Where along a member, from one end (0) to the other (1)."""
+CatalogueName = Annotated[StrictStr, BeforeValidator(_name)]
+Count = Annotated[StrictInt, Field(ge=-(2**15), le=2**15 - 1)]
+"""An FSR count (the skill checks it against the sensor layout's range)."""
+
+
+class Payload(Strict):
+    """A request's payload: a key that is given has a value (null is not taken for absent)."""
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _not_null(cls, v: Any) -> Any:
+        if v is None:
+            raise ValueError("must not be null")
+        return v
+
+
+class NoArguments(Payload):
+    """``{}`` (or an empty payload)."""
+
+
+class Rotate(Payload):
+    shift_deg: Angle
+
+
+class Load(Payload):
+    """Load one catalogue member or a target set (checked by the node's catalogue)."""
+
+    member: CatalogueName | None = None
+    set: CatalogueName | None = None
+    aoa_deg: Angle | None = None
+
+    @model_validator(mode="after")
+    def _member_or_set(self) -> Load:
+        if (self.member is None) == (self.set is None):
+            raise ValueError("takes either a member or a set")
+        return self
+
+
+class SetAoa(Payload):
+    aoa_deg: Angle
+
+
+class Move(Payload):
+    """Move the free gripper to ``member`` at ``t`` (members are checked by the node's tower)."""
+
+    member: StrictStr
+    t: Fraction
+    tolerance: Annotated[StrictFloat, Field(ge=0.0, le=0.5)] | None = None
+    then: tuple[StrictStr, Fraction] | None = None
+
+
+class Shift(Payload):
+    member: StrictStr
+    t: Fraction
+
+
+class MapMember(Payload):
+    member: StrictStr
+
+
+class Route(Payload):
+    goal: StrictStr
+    avoid: list[tuple[StrictStr, StrictStr]] = Field(default_factory=list)
+
+
+class Cancel(Payload):
+    job: StrictStr
+
+
+GRIPPER_REQUESTS: Mapping[str, type[Payload]] = {
+    "grasp": NoArguments,
+    "release": NoArguments,
+    "rotate": Rotate,
+    "status": NoArguments,
+    "calibrate": NoArguments,
+}
+WORLD_REQUESTS: Mapping[str, type[Payload]] = {
+    "load": Load,
+    "set_aoa": SetAoa,
+    "reset": NoArguments,
+}
+CLIMBER_REQUESTS: Mapping[str, type[Payload]] = {
+    "move": Move,
+    "shift": Shift,
+    "reachable": NoArguments,
+    "state": NoArguments,
+    "map": MapMember,
+    "route": Route,
+}
+DESIGNER_REQUESTS: Mapping[str, type[Payload] | None] = {
+    "design": None,  # a design request: DesignRequest.from_dict validates it
+    "cancel": Cancel,
+    "status": NoArguments,
+}
+OPS = tuple(GRIPPER_REQUESTS)
+WORLD_OPS = tuple(WORLD_REQUESTS)
+CLIMBER_OPS = tuple(CLIMBER_REQUESTS)
+DESIGNER_OPS = tuple(DESIGNER_REQUESTS)
+
+
+def _validated(model: type[Payload], body: dict[str, Any], what: str) -> Payload:
+    """``body`` as a ``model``; refused as ``bad_payload`` when its shape is wrong (a key
+    missing or unknown, or a rule on the whole payload), else as ``bad_value``."""
+    try:
+        return model.model_validate(body)
+    except pydantic.ValidationError as e:
+        shape = any(
+            err["type"] in ("missing", "extra_forbidden") or not err["loc"] for err in e.errors()
+        )
+        found = problems(e, Document(what, body), model)
+        raise ProtocolError("bad_payload" if shape else "bad_value", found) from None
+
+
+def _parse(
+    requests: Mapping[str, type[Payload] | None], kind: str, op: str, payload: bytes | None
+) -> dict[str, Any]:
+    """The validated body of an ``op`` request: the keys given, as the model reads them."""
+    if op not in requests:
+        raise ProtocolError(
+            "unknown_op", f"unknown {kind}operation {op!r}; known: {list(requests)}"
+        )
+    body = json_object(payload)
+    model = requests[op]
+    if model is None:
+        return body
+    request = _validated(model, body, f"{op} request")
+    return request.model_dump(mode="json", exclude_unset=True)
 
 
 def parse_request(op: str, payload: bytes | None) -> dict[str, Any]:
     """Validate one gripper request's payload (may be empty for ops without arguments)."""
-    if op not in OPS:
-        raise ProtocolError("unknown_op", f"unknown operation {op!r}; known: {list(OPS)}")
-    body = json_object(payload)
-    allowed = {"rotate": {"shift_deg"}}.get(op, set())
-    unknown = set(body) - allowed
-    if unknown:
-        raise ProtocolError("bad_payload", f"{op} takes {sorted(allowed)}, got {sorted(unknown)}")
-    if op == "rotate":
-        _number(body, "shift_deg", MAX_SHIFT_DEG)
-    return body
+    return _parse(GRIPPER_REQUESTS, "", op, payload)
 
 
 def parse_world_request(op: str, payload: bytes | None) -> dict[str, Any]:
     """Validate a world-control request: load ``{"member", "aoa_deg"}`` or ``{"set"}``,
     set_aoa ``{"aoa_deg"}``, reset ``{}`` (members are checked by the node's catalogue)."""
-    if op not in WORLD_OPS:
-        raise ProtocolError(
-            "unknown_op", f"unknown world operation {op!r}; known: {list(WORLD_OPS)}"
-        )
-    body = json_object(payload)
-    allowed = {"load": {"member", "aoa_deg", "set"}, "set_aoa": {"aoa_deg"}}.get(op, set())
-    unknown = set(body) - allowed
-    if unknown:
-        raise ProtocolError("bad_payload", f"{op} takes {sorted(allowed)}, got {sorted(unknown)}")
-    if op == "load":
-        if ("set" in body) == ("member" in body):
-            raise ProtocolError("bad_payload", "load takes either a member or a set")
-        for key in ("set", "member"):
-            if key in body and not isinstance(body[key], str | int):
-                raise ProtocolError("bad_value", f"{key} must be a name")
-        if "aoa_deg" in body:
-            _number(body, "aoa_deg", 360.0)
-    if op == "set_aoa":
-        _number(body, "aoa_deg", 360.0)
-    return body
+    return _parse(WORLD_REQUESTS, "world ", op, payload)
 
 
 def parse_climber_request(op: str, payload: bytes | None) -> dict[str, Any]:
-    """Validate a climbing-robot request: move ``{"member", "t", "tolerance"?, "then"?}``, shift
-    ``{"member", "t"}``,
-    map
-    ``{"member"}``, route ``{"goal", "avoid"?}``, reachable and state ``{}`` (members are
-    checked against the node's tower)."""
-    if op not in CLIMBER_OPS:
-        raise ProtocolError(
-            "unknown_op", f"unknown climber operation {op!r}; known: {list(CLIMBER_OPS)}"
-        )
-    body = json_object(payload)
-    required = {
-        "move": {"member", "t"},
-        "shift": {"member", "t"},
-        "map": {"member"},
-        "route": {"goal"},
-    }.get(op, set())
-    optional = {"move": {"tolerance", "then"}, "route": {"avoid"}}.get(op, set())
-    if not required <= set(body) <= required | optional:
-        takes = sorted(required) + [f"{k} (optional)" for k in sorted(optional)]
-        raise ProtocolError("bad_payload", f"{op} takes {takes}, got {sorted(body)}")
-    for key in ("member", "goal"):
-        if key in body and not isinstance(body[key], str):
-            raise ProtocolError("bad_value", f"{key} must be a name")
-    if op in ("move", "shift"):
-        t = _number(body, "t", 1.0)
-        if t < 0.0:
-            raise ProtocolError("bad_value", "t must lie in 0..1 along the member")
-        if "tolerance" in body and not 0.0 <= _number(body, "tolerance", 0.5) <= 0.5:
-            raise ProtocolError("bad_value", "tolerance must lie in 0..0.5 of the member")
-        then = body.get("then")
-        if then is not None and not (
-            isinstance(then, list)
-            and len(then) == 2
-            and isinstance(then[0], str)
-            and isinstance(then[1], int | float)
-            and 0.0 <= float(then[1]) <= 1.0
-        ):
-            raise ProtocolError("bad_value", "then must be [member, t] with t in 0..1")
-    if op == "route":
-        avoid = body.get("avoid", [])
-        if not isinstance(avoid, list) or not all(
-            isinstance(e, list) and len(e) == 2 and all(isinstance(n, str) for n in e)
-            for e in avoid
-        ):
-            raise ProtocolError("bad_value", "avoid must be a list of [member, member] steps")
-    return body
+    """Validate a climbing-robot request: move ``{"member", "t", "tolerance"?, "then"?}``,
+    shift ``{"member", "t"}``, map ``{"member"}``, route ``{"goal", "avoid"?}``, reachable
+    and state ``{}`` (members are checked against the node's tower)."""
+    return _parse(CLIMBER_REQUESTS, "climber ", op, payload)
+
+
+def parse_designer_request(op: str, payload: bytes | None) -> dict[str, Any]:
+    """Validate a designer request: cancel ``{"job"}``, status ``{}``; a design request is
+    only read here (the node validates it as a :class:`DesignRequest`)."""
+    return _parse(DESIGNER_REQUESTS, "designer ", op, payload)
 
 
 def json_object(payload: bytes | None) -> dict[str, Any]:
+    """The JSON object of a payload (an empty payload is ``{}``)."""
     raw = payload or b""
     if len(raw) > MAX_PAYLOAD_BYTES:
         raise ProtocolError("too_large", f"payload of {len(raw)} bytes exceeds {MAX_PAYLOAD_BYTES}")
@@ -146,6 +228,22 @@ def json_object(payload: bytes | None) -> dict[str, Any]:
     return body
 
 
+class ClimberStateReply(Strict):
+    """The ``climber`` of a state reply: the safety rule decides on it, so a value that is
+    not exactly a boolean (``"no"``, ``1``) is refused, never taken as true."""
+
+    root: Literal[0, 1]
+    holding: tuple[StrictBool, StrictBool]
+    secure: tuple[StrictBool, StrictBool]
+
+
+class ObservationPayload(Strict):
+    """A grasp's observation in a reply: FSR counts and encoder strokes (mm), finite."""
+
+    fsr: list[Count]
+    encoder_mm: list[StrictFloat]
+
+
 def observation_to_json(obs: Observation) -> dict[str, Any]:
     return {
         "fsr": np.asarray(obs.fsr).tolist(),
@@ -155,12 +253,7 @@ def observation_to_json(obs: Observation) -> dict[str, Any]:
 
 def observation_from_json(d: Any) -> Observation:
     """An observation from a reply; a malformed one raises :class:`ProtocolError`."""
-    try:
-        fsr = np.asarray(d["fsr"], dtype=np.float64)
-        enc = np.asarray(d["encoder_mm"], dtype=np.float32)
-    except (KeyError, TypeError, ValueError) as e:
-        raise ProtocolError("bad_payload", f"malformed observation: {e!r}") from None
-    if fsr.ndim != 1 or enc.ndim != 1:
-        raise ProtocolError("bad_payload", "observation vectors must be flat")
-    ints = fsr.astype(np.int16) if np.isfinite(fsr).all() else fsr
-    return Observation(fsr=ints, encoder_mm=enc)  # type: ignore[arg-type]
+    obs = validate_data(ObservationPayload, d, "observation", partial(ProtocolError, "bad_payload"))
+    return Observation(
+        fsr=np.asarray(obs.fsr, dtype=np.int16), encoder_mm=np.asarray(obs.encoder_mm, np.float32)
+    )

@@ -8,16 +8,22 @@ The default file describes the thesis's gripper #6; the topology designer writes
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Literal
 
-import pydantic_core
 from pydantic import ConfigDict, Field, StrictFloat, StrictInt, field_validator, model_validator
 
 from trusstouch.skills.files import read_description
-from trusstouch.skills.schema import Loc, SchemaError, Strict, read_yaml, validate
+from trusstouch.skills.schema import (
+    Loc,
+    SchemaError,
+    Strict,
+    expect_schema,
+    invalid,
+    read_yaml,
+    validate,
+)
 
 SCHEMA = "trusstouch-gripper/1"
 
@@ -165,24 +171,6 @@ class GripperFile(Strict):
     pads: PadsSpec
     contact: ContactSpec
 
-    @model_validator(mode="before")
-    @classmethod
-    def _a_gripper(cls, data: Any) -> Any:
-        """A file of another kind gets one line, not one per key it does not share."""
-        if not isinstance(data, dict):
-            raise ValueError(
-                f"not a gripper description: expected a mapping with 'schema: {SCHEMA}'"
-            )
-        if data.get("schema") != SCHEMA:
-            given = data.get("schema")
-            why = (
-                f"required: a gripper description declares 'schema: {SCHEMA}'"
-                if given is None
-                else f"must be {SCHEMA!r}, got {given!r}: not a gripper description"
-            )
-            raise _problems_at(cls, [(("schema",), given, why)])
-        return data
-
     @field_validator("id")
     @classmethod
     def _named(cls, name: str) -> str:
@@ -193,10 +181,9 @@ class GripperFile(Strict):
     @model_validator(mode="after")
     def _pads_fit(self) -> GripperFile:
         half, size, links = self.palm.width / 2, self.pads.size, self.fingers.links
-        found: list[tuple[Loc, Any, str]] = [
+        found: list[tuple[Loc, str]] = [
             (
                 ("pads", "palm_x", i),
-                x,
                 f"places a {size:g} mm pad off the palm: |x| + size/2 = {abs(x) + size / 2:g} mm "
                 f"> palm.width/2 = {half:g} mm",
             )
@@ -206,14 +193,13 @@ class GripperFile(Strict):
         found += [
             (
                 ("pads", "finger_links", i),
-                k,
                 f"no link {k}: the fingers have links 0..{links - 1}",
             )
             for i, k in enumerate(self.pads.finger_links)
             if k >= links
         ]
         if found:
-            raise _problems_at(type(self), found)
+            raise invalid(type(self).__name__, found)
         return self
 
     def description(self, sha256: str) -> GripperDescription:
@@ -230,22 +216,10 @@ class GripperFile(Strict):
         )
 
 
-def _problems_at(
-    model: type, found: Sequence[tuple[Loc, Any, str]]
-) -> pydantic_core.ValidationError:
-    """Problems a validator finds under other keys, each to be reported at its own key."""
-    return pydantic_core.ValidationError.from_exception_data(
-        model.__name__,
-        [
-            {"type": "value_error", "loc": loc, "input": given, "ctx": {"error": ValueError(msg)}}
-            for loc, given, msg in found
-        ],
-    )
-
-
 def parse_gripper(text: str, source: str) -> GripperDescription:
     """Parse and validate the YAML text of a gripper description."""
     doc = read_yaml(text, source, GripperDescriptionError)
+    expect_schema(doc, SCHEMA, "a gripper description", GripperDescriptionError)
     spec = validate(GripperFile, doc, GripperDescriptionError)
     return spec.description(hashlib.sha256(text.encode()).hexdigest())
 

@@ -11,22 +11,32 @@ from __future__ import annotations
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Literal, get_args
 
 import numpy as np
 import pybullet as pb
-import yaml
 from numpy.typing import NDArray
+from pydantic import (
+    AfterValidator,
+    Discriminator,
+    Field,
+    StrictFloat,
+    StrictInt,
+    Tag,
+    ValidationInfo,
+    field_validator,
+)
 
 from trusstouch.sim.bodies import member_mesh
 from trusstouch.skills.catalogue import Catalogue, Member, wrap_aoa
-from trusstouch.skills.errors import InputError
 from trusstouch.skills.files import read_description
+from trusstouch.skills.schema import SchemaError, Strict, expect_schema, read_yaml, validate
 
-SCHEMA = "trusstouch-tower/1"
+Schema = Literal["trusstouch-tower/1"]
+SCHEMA: str = get_args(Schema)[0]
 
 
-class TowerDescriptionError(InputError):
+class TowerDescriptionError(SchemaError):
     """A tower description that is missing, malformed or names unknown members."""
 
 
@@ -93,14 +103,69 @@ class Tower:
 
 
 KINDS = ("legs", "horizontals", "diagonals")
+Length = Annotated[StrictFloat, Field(gt=0)]
 
 
-def _per_level(catalogue: Catalogue, spec: Any, levels: int, kind: str) -> list[Member]:
-    """One member per level from a name (every level) or a list of ``levels`` names."""
-    names = [spec] * levels if isinstance(spec, str) else list(spec)
-    if len(names) != levels:
-        raise InputError(f"{kind}: give one member or a list of {levels}, got {len(names)}")
-    return [catalogue.member(str(n)) for n in names]
+def _known(name: str, info: ValidationInfo) -> str:
+    """A member name the catalogue (the validation context's ``catalogue``) knows."""
+    catalogue: Catalogue = (info.context or {})["catalogue"]
+    catalogue.member(name)  # raises, with the known names, for an unknown one
+    return name
+
+
+MemberName = Annotated[str, AfterValidator(_known)]
+
+
+def _per_level_form(spec: object) -> str | None:
+    return "<one>" if isinstance(spec, str) else "<per-level>" if isinstance(spec, list) else None
+
+
+PerLevel = Annotated[
+    Annotated[MemberName, Tag("<one>")] | Annotated[list[MemberName], Tag("<per-level>")],
+    Discriminator(
+        _per_level_form,
+        custom_error_type="member_names",
+        custom_error_message="must be a member name or a list of one per level",
+    ),
+]
+"""One member for every level, or a list of one per level (bottom to top)."""
+
+
+class Rolls(Strict):
+    """How each kind of section is turned about its axis (degrees)."""
+
+    legs: StrictFloat = 0.0
+    horizontals: StrictFloat = 0.0
+    diagonals: StrictFloat = 0.0
+
+
+class TowerFile(Strict):
+    """A tower description file; member names are checked against the catalogue."""
+
+    schema_: Schema = Field(alias="schema")
+    id: str = "tower"
+    base_width: Length
+    top_width: Length
+    height: Length
+    levels: Annotated[StrictInt, Field(ge=1)]
+    legs: PerLevel
+    horizontals: PerLevel
+    diagonals: PerLevel
+    roll_deg: Rolls = Rolls()
+
+    @field_validator(*KINDS)
+    @classmethod
+    def _one_per_level(cls, spec: str | list[str], info: ValidationInfo) -> str | list[str]:
+        levels = info.data.get("levels")
+        if isinstance(spec, list) and levels is not None and len(spec) != levels:
+            raise ValueError(f"give one member or a list of {levels}, got {len(spec)}")
+        return spec
+
+    def per_level(self, catalogue: Catalogue, kind: str) -> list[Member]:
+        """The members of ``kind``, one per level."""
+        spec: str | list[str] = getattr(self, kind)
+        names = [spec] * self.levels if isinstance(spec, str) else spec
+        return [catalogue.member(n) for n in names]
 
 
 def load_tower(catalogue: Catalogue, path: str | Path | None = None) -> Tower:
@@ -108,23 +173,11 @@ def load_tower(catalogue: Catalogue, path: str | Path | None = None) -> Tower:
     text, source = read_description(
         path, "trusstouch.sim.data", "tower_section.yaml", "tower", TowerDescriptionError
     )
-    try:
-        doc: Any = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        raise TowerDescriptionError(f"{source}: not valid YAML ({e})") from e
-    if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
-        raise TowerDescriptionError(f"{source}: expected 'schema: {SCHEMA}'")
-    try:
-        base, top, height = float(doc["base_width"]), float(doc["top_width"]), float(doc["height"])
-        levels = int(doc["levels"])
-        kinds = {k: _per_level(catalogue, doc[k], levels, k) for k in KINDS}
-        rolls = {k: float(v) for k, v in (doc.get("roll_deg") or {}).items()}
-    except (KeyError, TypeError, ValueError, AttributeError) as e:
-        raise TowerDescriptionError(f"{source}: {e}") from None
-    if set(rolls) - set(KINDS):
-        raise TowerDescriptionError(f"{source}: roll_deg takes {list(KINDS)}")
-    if min(base, top, height) <= 0 or levels < 1:
-        raise TowerDescriptionError(f"{source}: widths, height and levels must be positive")
+    doc = read_yaml(text, source, TowerDescriptionError)
+    expect_schema(doc, SCHEMA, "a tower description", TowerDescriptionError)
+    spec = validate(TowerFile, doc, TowerDescriptionError, {"catalogue": catalogue})
+    base, top, height, levels = spec.base_width, spec.top_width, spec.height, spec.levels
+    kinds = {k: spec.per_level(catalogue, k) for k in KINDS}
     corners = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=np.float64) / 2
 
     def ring(z: float) -> NDArray[np.float64]:
@@ -133,10 +186,10 @@ def load_tower(catalogue: Catalogue, path: str | Path | None = None) -> Tower:
 
     zs = np.linspace(0.0, height, levels + 1)
     rings = [ring(z) for z in zs]
-    leg, hor, dia = (rolls.get(k, 0.0) for k in KINDS)
+    leg, hor, dia = (getattr(spec.roll_deg, k) for k in KINDS)
     out: list[TrussMember] = []
     for i in range(4):
-        if isinstance(doc["legs"], str):  # one profile: each leg one member, bottom to top
+        if isinstance(spec.legs, str):  # one profile: each leg one member, bottom to top
             out.append(TrussMember(f"leg{i}", kinds["legs"][0], rings[0][i], rings[-1][i], leg))
             continue
         for lv in range(levels):  # one profile per level: a member per panel
@@ -154,7 +207,7 @@ def load_tower(catalogue: Catalogue, path: str | Path | None = None) -> Tower:
             j = (i + 1) % 4
             out.append(TrussMember(f"d{lv}.{i}a", m, lo[i], hi[j], dia))
             out.append(TrussMember(f"d{lv}.{i}b", m, lo[j], hi[i], dia))
-    return Tower(str(doc.get("id", "tower")), tuple(out), hashlib.sha256(text.encode()).hexdigest())
+    return Tower(spec.id, tuple(out), hashlib.sha256(text.encode()).hexdigest())
 
 
 def quaternion(frame: NDArray[np.float64]) -> list[float]:

@@ -8,14 +8,13 @@ from __future__ import annotations
 
 import hashlib
 import inspect
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-import pydantic_core
 from pydantic import (
     ConfigDict,
     Field,
@@ -27,7 +26,14 @@ from pydantic import (
 
 from trusstouch.skills import sections
 from trusstouch.skills.files import read_description
-from trusstouch.skills.schema import Loc, SchemaError, Strict, read_yaml, validate
+from trusstouch.skills.schema import (
+    SchemaError,
+    Strict,
+    expect_schema,
+    invalid,
+    read_yaml,
+    validate,
+)
 from trusstouch.skills.sections import Section
 
 SCHEMA = "trusstouch-catalogue/1"
@@ -256,22 +262,6 @@ class CatalogueFile(Strict):
     members: dict[str, MemberSpec] = Field(default_factory=dict)
     sets: dict[str, SetSpec] = Field(default_factory=dict)
 
-    @model_validator(mode="before")
-    @classmethod
-    def _a_catalogue(cls, data: Any) -> Any:
-        """A file of another kind gets one line, not one per key it does not share."""
-        if not isinstance(data, dict):
-            raise ValueError(f"not a catalogue: expected a mapping with 'schema: {SCHEMA}'")
-        if data.get("schema") != SCHEMA:
-            given = data.get("schema")
-            why = (
-                f"required: a catalogue file declares 'schema: {SCHEMA}'"
-                if given is None
-                else f"must be {SCHEMA!r}, got {given!r}: not a catalogue file"
-            )
-            raise _problems_at(cls, [(("schema",), given, why)])
-        return data
-
     @field_validator("aoa_step_deg")
     @classmethod
     def _divides_a_turn(cls, step: float) -> float:
@@ -283,7 +273,6 @@ class CatalogueFile(Strict):
         unknown = [
             (
                 ("sets", name, "members", i),
-                mid,
                 f"unknown member {mid!r}; known: {', '.join(self.members)}",
             )
             for name, s in self.sets.items()
@@ -291,7 +280,7 @@ class CatalogueFile(Strict):
             if mid not in self.members
         ]
         if unknown:
-            raise _problems_at(type(self), unknown)
+            raise invalid(type(self).__name__, unknown)
         return self
 
     def catalogue(self, sha256: str) -> Catalogue:
@@ -307,23 +296,12 @@ class CatalogueFile(Strict):
         return Catalogue(self.id, members, sets, sha256)
 
 
-def _problems_at(
-    model: type, found: Sequence[tuple[Loc, Any, str]]
-) -> pydantic_core.ValidationError:
-    """Problems a validator finds under other keys, each to be reported at its own key."""
-    return pydantic_core.ValidationError.from_exception_data(
-        model.__name__,
-        [
-            {"type": "value_error", "loc": loc, "input": given, "ctx": {"error": ValueError(msg)}}
-            for loc, given, msg in found
-        ],
-    )
-
-
 def load_catalogue(path: str | Path | None = None) -> Catalogue:
     """Load a catalogue file; without a path, the packaged default."""
     text, source = read_description(
         path, "trusstouch.skills.data", "catalogue.yaml", "catalogue", CatalogueError
     )
-    spec = validate(CatalogueFile, read_yaml(text, source, CatalogueError), CatalogueError)
+    doc = read_yaml(text, source, CatalogueError)
+    expect_schema(doc, SCHEMA, "a catalogue file", CatalogueError)
+    spec = validate(CatalogueFile, doc, CatalogueError)
     return spec.catalogue(hashlib.sha256(text.encode()).hexdigest())

@@ -13,13 +13,14 @@ from __future__ import annotations
 
 import types
 import typing
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar, Union
 
 import pydantic
 import yaml
+from pydantic_core import InitErrorDetails
 
 from trusstouch.skills.errors import InputError
 
@@ -159,15 +160,47 @@ def message(err: Any, model: Any = None) -> str:
         return "unknown key" + ("" if keys is None else f"; expected one of {keys}")
     if kind in ("value_error", "assertion_error"):
         return str(err["ctx"]["error"])
+    if kind in ("dict_type", "model_type", "model_attributes_type"):
+        return "must be a mapping" + (f", got {given!r}" if _scalar(given) else "")
+    if kind in ("list_type", "tuple_type"):
+        return "must be a list" + (f", got {given!r}" if _scalar(given) else "")
     if kind == "bool_type":
         return f"must be true or false, got {given!r}"
     if kind == "literal_error":
         return f"must be {err['ctx']['expected']}, got {given!r}"
     text = str(err["msg"])
     text = text.replace("Input should be", "must be").replace("Value should be", "must be")
-    if isinstance(given, str | int | float | bool) or given is None:
-        return f"{text}, got {given!r}"
-    return text
+    return f"{text}, got {given!r}" if _scalar(given) else text
+
+
+def _scalar(value: Any) -> bool:
+    return isinstance(value, str | int | float | bool) or value is None
+
+
+def invalid(title: str, found: Iterable[tuple[Loc, str]]) -> pydantic.ValidationError:
+    """Problems a validator finds under other keys (a box against the domain, a set's
+    members against the catalogue's), to raise from it: pydantic reports each at its own
+    key path, below the validator's."""
+    errors: list[InitErrorDetails] = [
+        {"type": "value_error", "loc": loc, "input": None, "ctx": {"error": ValueError(msg)}}
+        for loc, msg in found
+    ]
+    return pydantic.ValidationError.from_exception_data(title, errors)
+
+
+def expect_schema(
+    doc: Document, schema: str, what: str, error: Callable[[list[str]], Exception] = SchemaError
+) -> None:
+    """A file of another kind is refused in one line at ``schema``, not one per key it
+    lacks; ``what`` names the kind ("a tower description")."""
+    given = doc.data.get("schema") if isinstance(doc.data, dict) else None
+    if given != schema:
+        why = (
+            f"required: {what} declares 'schema: {schema}'"
+            if given is None
+            else f"must be {schema!r}, got {given!r}: not {what}"
+        )
+        raise error([doc.problem(("schema",), why)])
 
 
 def allowed_keys(model: Any, loc: Loc) -> list[str] | None:

@@ -7,11 +7,23 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+import json
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Self
+
+import pydantic
+from pydantic import (
+    AfterValidator,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    StrictBool,
+    StrictFloat,
+    model_validator,
+)
 
 from trusstouch.designer.cases import force_inverter, gripper_finger
 from trusstouch.designer.export import (
@@ -24,7 +36,7 @@ from trusstouch.designer.export import (
 )
 from trusstouch.designer.linsolve import SOLVER_NAMES
 from trusstouch.designer.optimise import Checkpoint, Design, optimise
-from trusstouch.designer.problem import DesignProblem, ProblemError
+from trusstouch.designer.problem import DesignProblem, Found, ProblemError, ProblemSpec
 from trusstouch.designer.state import IterationRecord
 from trusstouch.reports.design_report import (
     comparison_figure,
@@ -33,15 +45,31 @@ from trusstouch.reports.design_report import (
     write_design_report,
 )
 from trusstouch.sim.designed_gripper import designed_gripper, write_designed_gripper
+from trusstouch.skills.errors import InputError
+from trusstouch.skills.schema import (
+    Document,
+    SchemaError,
+    Strict,
+    invalid,
+    message,
+    read_yaml,
+    validate,
+    validate_data,
+)
 
 CASES: dict[str, Callable[..., DesignProblem]] = {
     "gripper": gripper_finger,
     "inverter": force_inverter,
 }
+_MAKE_CASE = {
+    name: pydantic.validate_call(config=ConfigDict(strict=True, allow_inf_nan=False))(factory)
+    for name, factory in CASES.items()
+}
+"""Each case's factory with its options checked against its signature."""
 _ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
-_KEYS = {"id", "case", "case_options", "problem", "fabrication", "compare_without_stiff"}
 FINGER_MM = 100.0
 OnIteration = Callable[[str, IterationRecord], None]
+Positive = Annotated[StrictFloat, Field(gt=0.0)]
 
 
 @dataclass(frozen=True)
@@ -58,59 +86,120 @@ class DesignRequest:
 
     @classmethod
     def from_dict(cls, d: object) -> DesignRequest:
-        """Validate a JSON request; the error names the field at fault."""
-        if not isinstance(d, dict):
-            raise ProblemError("request: expected a JSON object")
-        unknown = set(d) - _KEYS - {"solver"}
-        if unknown:
-            raise ProblemError(f"request: unknown fields {sorted(unknown)}, known {sorted(_KEYS)}")
-        design_id = d.get("id")
-        if not isinstance(design_id, str) or not _ID.match(design_id):
-            raise ProblemError("id: 1-64 letters, digits, '_', '.' or '-', starting alphanumeric")
-        if ("case" in d) == ("problem" in d):
-            raise ProblemError("request: give either a case or a problem")
-        if "problem" in d:
-            problem = DesignProblem.from_dict(d["problem"])
-        else:
-            problem = _case(d["case"], d.get("case_options", {}))
-        fab = d.get("fabrication", {})
-        if not isinstance(fab, dict):
-            raise ProblemError("fabrication: expected an object")
-        fields = {f.name for f in dataclasses.fields(Fabrication)}
-        if set(fab) - fields:
-            raise ProblemError(f"fabrication: unknown {sorted(set(fab) - fields)}")
-        if any(isinstance(v, bool) or not isinstance(v, int | float) for v in fab.values()):
-            raise ProblemError("fabrication: every value must be a number")
-        # By default the jaw is gripper #6's finger length (5 links of 20 mm) long.
-        fab = {"element_size_mm": FINGER_MM / problem.shape[0], **fab}
-        try:
-            fabrication = Fabrication(**fab)
-        except ValueError as e:
-            raise ProblemError(str(e)) from e
-        compare = d.get("compare_without_stiff", False)
-        if not isinstance(compare, bool):
-            raise ProblemError("compare_without_stiff: expected true or false")
-        if compare and not problem.stiff:
-            raise ProblemError("compare_without_stiff: the problem has no stiffer regions")
-        solver = d.get("solver", "auto")
-        if solver not in SOLVER_NAMES:
-            raise ProblemError(f"solver: {solver!r} is not one of {list(SOLVER_NAMES)}")
-        return cls(design_id, problem, fabrication, compare, solver)
+        """Validate a JSON request (a payload); each error names the key at fault."""
+        return validate_data(RequestSpec, d, "request", ProblemError).request()
 
 
-def _case(name: object, options: object) -> DesignProblem:
-    if name not in CASES:
-        raise ProblemError(f"case: {name!r} is not one of {sorted(CASES)}")
-    if not isinstance(options, dict):
-        raise ProblemError("case_options: expected an object")
-    factory = CASES[str(name)]
-    known = set(inspect.signature(factory).parameters)
-    if set(options) - known:
-        raise ProblemError(f"case_options: unknown {sorted(set(options) - known)}")
+def load_request(path: str | Path) -> DesignRequest:
+    """The request of a JSON file; each error names the file, the line and the key."""
     try:
-        return factory(**options)
-    except (TypeError, ValueError) as e:
-        raise ProblemError(f"case_options: {e}") from e
+        text = Path(path).read_text()
+    except OSError as e:
+        raise ProblemError(f"{path}: cannot read: {e.strerror}") from e
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ProblemError(f"{path}:{e.lineno}: not JSON: {e.msg}") from e
+    try:  # JSON is YAML, which gives the lines (JSON's own parser reads the numbers)
+        lines = read_yaml(text, str(path)).lines
+    except SchemaError:  # JSON that PyYAML does not read (a tab in the indent): no lines
+        lines = {}
+    return validate(RequestSpec, Document(str(path), data, lines), ProblemError).request()
+
+
+def _design_id(name: str) -> str:
+    if not _ID.match(name):
+        raise ValueError(
+            f"must be 1-64 letters, digits, '_', '.' or '-', starting alphanumeric, got {name!r}"
+        )
+    return name
+
+
+def _case_name(name: str) -> str:
+    if name not in CASES:
+        raise ValueError(f"must be one of {sorted(CASES)}, got {name!r}")
+    return name
+
+
+def _solver(name: str) -> str:
+    if name not in SOLVER_NAMES:
+        raise ValueError(f"must be one of {list(SOLVER_NAMES)}, got {name!r}")
+    return name
+
+
+class FabricationSpec(Strict):
+    """How the design is made; a key left out takes :class:`Fabrication`'s default, but
+    the element size defaults to the one that makes the jaw 100 mm long."""
+
+    element_size_mm: Positive | None = None
+    thickness_mm: Positive | None = None
+    youngs_modulus_pa: Positive | None = None
+    density_kg_m3: Positive | None = None
+    u_in_mm: Positive | None = None
+
+    def build(self, shape: tuple[int, ...]) -> Fabrication:
+        # By default the jaw is gripper #6's finger length (5 links of 20 mm) long.
+        return Fabrication(
+            **{"element_size_mm": FINGER_MM / shape[0], **self.model_dump(exclude_none=True)}
+        )
+
+
+class RequestSpec(Strict):
+    """A design request's keys: an id, a standard case (with its options) or a full
+    problem, and how the design is made and run."""
+
+    id: Annotated[str, AfterValidator(_design_id)]
+    case: Annotated[str, AfterValidator(_case_name)] | None = None
+    case_options: dict[str, Any] = Field(default_factory=dict)
+    problem: ProblemSpec | None = None
+    fabrication: FabricationSpec = FabricationSpec()
+    compare_without_stiff: StrictBool = False
+    solver: Annotated[str, AfterValidator(_solver)] = "auto"
+    _problem: DesignProblem = PrivateAttr()
+
+    @model_validator(mode="after")
+    def _one_problem(self) -> Self:
+        """Either a case or a problem; the case is made here, so that its options' errors
+        name their keys."""
+        if (self.case is None) == (self.problem is None):
+            raise ValueError("give either a case or a problem")
+        if self.problem is None:
+            self._problem = _case(str(self.case), self.case_options)
+        elif "case_options" in self.model_fields_set:
+            raise invalid("request", [(("case_options",), "only with a case")])
+        else:
+            self._problem = self.problem.build()
+        if self.compare_without_stiff and not self._problem.stiff:
+            found: Found = [(("compare_without_stiff",), "the problem has no stiffer regions")]
+            raise invalid("request", found)
+        return self
+
+    def request(self) -> DesignRequest:
+        """The request these keys describe."""
+        problem = self._problem
+        fabrication = self.fabrication.build(problem.shape)
+        return DesignRequest(self.id, problem, fabrication, self.compare_without_stiff, self.solver)
+
+
+def _case(name: str, options: dict[str, Any]) -> DesignProblem:
+    """The case ``name`` made with ``options``; a problem is reported at its option's key
+    (``case_options.nelx``), or at ``case_options`` for the problem the options make."""
+    try:
+        return _MAKE_CASE[name](**options)
+    except pydantic.ValidationError as e:
+        known = list(inspect.signature(CASES[name]).parameters)
+        found: Found = [
+            (
+                ("case_options", *err["loc"]),
+                f"unknown option; expected one of {known}"
+                if err["type"] == "unexpected_keyword_argument"
+                else message(err),
+            )
+            for err in e.errors()
+        ]
+    except InputError as e:  # the factory's own check, or the problem's (ProblemError)
+        found = [(("case_options",), line) for line in str(e).splitlines()]
+    raise invalid("request", found)
 
 
 def run_design(

@@ -4,10 +4,12 @@ its own process, the tower mission run against it, and its refusals."""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 from route_order import climbs_in_order
@@ -16,7 +18,7 @@ from test_zenoh_drivers import Node, _free_port, _wait
 from trusstouch.bt.missions import load_mission
 from trusstouch.cli.compose import run_mission_over_zenoh
 from trusstouch.drivers import keys
-from trusstouch.drivers.climber_client import ZenohClimber
+from trusstouch.drivers.climber_client import ClimberUnavailable, ZenohClimber
 from trusstouch.drivers.session import open_session
 from trusstouch.sim.truss import load_tower
 from trusstouch.skills.catalogue import load_catalogue
@@ -105,3 +107,34 @@ def test_serve_climber_needs_a_tower_mission(tmp_path: Path) -> None:
     )
     assert out.returncode == 2
     assert "not a tower mission" in out.stderr
+
+
+@pytest.mark.parametrize(
+    ("climber", "why"),
+    [
+        ({"root": 0, "holding": ["no", False], "secure": [True, False]}, "holding[0]"),
+        ({"root": 0, "holding": [1, 0], "secure": [True, False]}, "holding[0]"),
+        ({"root": 2, "holding": [True, False], "secure": [True, False]}, "root"),
+        ({"root": 0, "holding": [True], "secure": [True, False]}, "holding"),
+        (None, "(top)"),
+    ],
+)
+def test_a_malformed_climbing_state_is_no_answer(climber: Any, why: str) -> None:
+    """The safety rule decides on this state: ``"no"`` or ``1`` is refused, not taken as
+    holding, and the client says the climber did not answer."""
+    port = _free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    with open_session("peer", listen=[endpoint]) as node:
+        alive = node.liveliness().declare_token(keys.gripper_alive("r", keys.climber_end(0)))
+
+        def reply(query: Any) -> None:
+            query.reply(query.key_expr, json.dumps({"ok": True, "climber": climber}))
+
+        queryable = node.declare_queryable(keys.climber_request("r", "state"), reply)
+        with (
+            ZenohClimber("r", connect=[endpoint], timeout_s=2.0) as robot,
+            pytest.raises(ClimberUnavailable, match=rf"malformed state reply: {re.escape(why)}"),
+        ):
+            _ = robot.state
+        queryable.undeclare()
+        alive.undeclare()

@@ -4,6 +4,7 @@ becomes the simulated finger, is grasped with and learned from; and the design's
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -11,10 +12,13 @@ import pytest
 from stl import mesh as stl_mesh
 
 from trusstouch.cli.main import main
+from trusstouch.designer.cases import force_inverter
+from trusstouch.designer.linsolve import SOLVER_NAMES
+from trusstouch.designer.problem import ProblemError
 from trusstouch.sim.gripper_description import load_gripper
 from trusstouch.skills.dataset import load_dataset
 from trusstouch.skills.model import TactileModel
-from trusstouch.studies.design_run import DesignRequest, run_design
+from trusstouch.studies.design_run import DesignRequest, load_request, run_design
 
 
 def _png(path: Path) -> bool:
@@ -85,6 +89,41 @@ def test_bad_design_requests_give_one_clear_line(
     assert "not JSON" in capsys.readouterr().err
     assert main(["design", "--case", "inverter", "--dim", "3", "--out", str(tmp_path)]) == 2
     assert "gripper case only" in capsys.readouterr().err
+
+
+def test_request_file_errors_name_the_line_and_key(tmp_path: Path) -> None:
+    problem = force_inverter(12, 6).to_dict() | {"volfrac": float("nan")}
+    problem["supports"][0]["fix"] = ["x", "w"]
+    bad = tmp_path / "bad.json"
+    request = {"id": "b", "problem": problem, "fabrication": {"u_in_mm": 0}, "solver": "x"}
+    bad.write_text(json.dumps(request, indent=2))  # NaN: Python's JSON writes and reads it
+    lines = bad.read_text().splitlines()
+
+    def line(key: str, after: int = 0) -> int:
+        return next(n for n, text in enumerate(lines, 1) if n > after and f'"{key}"' in text)
+
+    with pytest.raises(ProblemError) as e:
+        load_request(bad)
+    fix = line("fix")
+    assert e.value.problems == [
+        f"{bad}:{fix + 2}: problem.supports[0].fix[1]: must be 'x', 'y' or 'z', got 'w'",
+        f"{bad}:{line('volfrac')}: problem.volfrac: must be a finite number, got nan",
+        f"{bad}:{line('u_in_mm')}: fabrication.u_in_mm: must be greater than 0, got 0",
+        f"{bad}:{line('solver')}: solver: must be one of {list(SOLVER_NAMES)}, got 'x'",
+    ]
+    bad.write_text('{"id": "b",\n "case": "gripper",\n "case_options": {"nelx": 60.5, "dim": 4}}')
+    with pytest.raises(ProblemError) as e:
+        load_request(bad)
+    assert e.value.problems == [f"{bad}:3: case_options.nelx: must be a valid integer, got 60.5"]
+    bad.write_text('{"id": "b",\n "case": "gripper",\n "case_options": {"dim": 4}}')
+    with pytest.raises(ProblemError, match=rf"^{re.escape(str(bad))}:3: case_options: dim must be"):
+        load_request(bad)
+    # A payload has no lines: the key path alone.
+    with pytest.raises(ProblemError) as e:
+        DesignRequest.from_dict({"id": "x", "case": "inverter", "case_options": {"volfrac": 2}})
+    assert e.value.problems == [
+        "request: case_options: problem: volfrac: must be less than 1, got 2.0"
+    ]
 
 
 def test_an_interrupted_design_resumes_to_the_same_result(tmp_path: Path) -> None:

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from typing import Any
 
 import pytest
 
 from trusstouch.designer.cases import force_inverter, gripper_finger
-from trusstouch.designer.problem import Box, DesignProblem, ProblemError
+from trusstouch.designer.problem import Box, DesignProblem, ProblemError, StiffRegion
 
 
 def _inverter_dict() -> dict[str, Any]:
@@ -90,11 +91,48 @@ def test_bad_problems_name_the_field(path: str, value: object, message: str) -> 
 
 def test_unknown_and_missing_fields() -> None:
     d = _inverter_dict()
-    with pytest.raises(ProblemError, match=r"problem: unknown field\(s\) \['volume'\]"):
+    with pytest.raises(ProblemError, match=r"problem: volume: unknown key; expected one of \["):
         DesignProblem.from_dict(d | {"volume": 0.3})
     del d["output_port"]
-    with pytest.raises(ProblemError, match=r"missing field\(s\) \['output_port'\]"):
+    with pytest.raises(ProblemError, match=r"problem: output_port: required"):
         DesignProblem.from_dict(d)
+
+
+def test_every_problem_is_named_at_its_key() -> None:
+    d = _inverter_dict() | {"volfrac": float("nan"), "max_iter": True}
+    d["supports"][0]["box"] = {"x": [0], "y": "low"}
+    d["stiff"] = [{"box": {"x": [0, 2]}, "alpha": "2"}]
+    with pytest.raises(ProblemError) as e:
+        DesignProblem.from_dict(d)
+    assert sorted(e.value.problems) == [
+        "problem: max_iter: must be a valid integer, got True",
+        "problem: stiff[0].alpha: must be a valid number, got '2'",
+        "problem: supports[0].box.x: expected [lo, hi], got [0]",
+        "problem: supports[0].box.y: expected [lo, hi], got 'low'",
+        "problem: volfrac: must be a finite number, got nan",
+    ]
+    # The checks against the domain's shape, once every key is well formed: all of them.
+    d = _inverter_dict() | {"e_min": 2.0}
+    d["supports"][0] = {"box": {"x": [0, 13], "z": [0, 1]}, "fix": ["x"]}
+    d["output_port"]["direction"] = [1.0, 0.0, 0.0]
+    with pytest.raises(ProblemError) as e:
+        DesignProblem.from_dict(d)
+    assert e.value.problems == [
+        "problem: supports[0].box.x: [0.0, 13.0] lies outside the domain [0, 12]",
+        "problem: supports[0].box.z: axis not in a 2D domain",
+        "problem: output_port.direction: expected 2 components, got 3",
+        "problem: e_min: must be below e0 = 1.0, got 2.0",
+    ]
+
+
+def test_a_problem_built_in_code_is_checked_too() -> None:
+    problem = force_inverter(12, 6)
+    with pytest.raises(
+        ProblemError, match=r"^problem: stiff\[0\].box.y: \[5.0, 9.0\] lies outside"
+    ):
+        dataclasses.replace(problem, stiff=(StiffRegion(Box(y=(5, 9)), 2.0),))
+    with pytest.raises(ProblemError, match=r"^problem: volfrac: must be less than 1, got 2"):
+        force_inverter(12, 6, volfrac=2)
 
 
 def test_overlapping_passive_regions() -> None:

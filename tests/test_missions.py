@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 import socket
 import time
-import dataclasses
 import typing
 from pathlib import Path
 

@@ -11,7 +11,7 @@ import pytest
 from test_zenoh_drivers import _free_port
 
 from trusstouch.drivers.node import answer
-from trusstouch.drivers.protocol import ProtocolError
+from trusstouch.drivers.protocol import ProtocolError, parse_request
 from trusstouch.drivers.session import open_session
 
 
@@ -46,3 +46,18 @@ def test_an_internal_error_is_one_line_and_its_traceback_is_logged(
     assert failed[0].exc_info[0] is ZeroDivisionError
     assert refused["code"] == "bad_value"
     assert any("refused as asked" in r.getMessage() for r in caplog.records)
+
+
+def test_a_request_with_several_problems_is_refused_on_one_line() -> None:
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    with open_session("peer", listen=[endpoint]) as s:
+        q = s.declare_queryable(
+            "test/broken", lambda query: answer(query, lambda p: parse_request("rotate", p))
+        )
+        err = _first_error(s, b'{"shift_deg": NaN, "speed": 2}')
+        q.undeclare()
+    assert err == {
+        "code": "bad_payload",
+        "message": "rotate request: shift_deg: must be a finite number, got nan; "
+        "rotate request: speed: unknown key; expected one of ['shift_deg']",
+    }

@@ -6,9 +6,9 @@ import re
 from pathlib import Path
 
 from trusstouch.drivers import keys
-from trusstouch.drivers.designer_node import DESIGNER_OPS
 from trusstouch.drivers.protocol import (
     CLIMBER_OPS,
+    DESIGNER_OPS,
     MAX_PAYLOAD_BYTES,
     MAX_SHIFT_DEG,
     OPS,

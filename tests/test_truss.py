@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import re
 from pathlib import Path
 
 import numpy as np
@@ -64,8 +65,46 @@ def test_bad_tower_descriptions(catalogue: Catalogue, tmp_path: Path) -> None:
         load_tower(catalogue, bad)
     with pytest.raises(TowerDescriptionError, match="cannot read"):
         load_tower(catalogue, tmp_path / "none.yaml")
-    bad.write_text("schema: other\n")
-    with pytest.raises(TowerDescriptionError, match="schema"):
+    bad.write_text("id: x\nschema: other\n")
+    with pytest.raises(TowerDescriptionError) as e:
+        load_tower(catalogue, bad)
+    # Another kind of file: that alone, not every key a tower has and it lacks.
+    assert e.value.problems == [
+        f"{bad}:2: schema: must be 'trusstouch-tower/1', got 'other': not a tower description"
+    ]
+
+
+def test_tower_errors_name_the_line_and_key(catalogue: Catalogue, tmp_path: Path) -> None:
+    bad = tmp_path / "t.yaml"
+    bad.write_text(
+        "schema: trusstouch-tower/1\n"
+        "base_width: .nan\n"
+        "top_width: -1\n"
+        "height: true\n"
+        "levels: 2\n"
+        "legs: {a: 1}\n"
+        "horizontals: L50x50x5\n"
+        "diagonals: [L50x50x5, X9]\n"
+        "roll_deg: {legs: 45, braces: 3}\n"
+    )
+    with pytest.raises(TowerDescriptionError) as e:
+        load_tower(catalogue, bad)
+    problems = [p.split(";")[0] for p in e.value.problems]  # the known keys and members cut
+    assert problems == [
+        f"{bad}:2: base_width: must be a finite number, got nan",
+        f"{bad}:3: top_width: must be greater than 0, got -1",
+        f"{bad}:4: height: must be a valid number, got True",
+        f"{bad}:6: legs: must be a member name or a list of one per level",
+        f"{bad}:8: diagonals[1]: unknown member 'X9'",
+        f"{bad}:9: roll_deg.braces: unknown key",
+    ]
+    bad.write_text("schema: trusstouch-tower/1\nlevels: 0\n")
+    with pytest.raises(
+        TowerDescriptionError, match=rf"{re.escape(str(bad))}:2: levels: must be greater than or"
+    ):
+        load_tower(catalogue, bad)
+    bad.write_text("schema: [trusstouch-tower/1\n")
+    with pytest.raises(TowerDescriptionError, match=rf"{re.escape(str(bad))}:2: not valid YAML"):
         load_tower(catalogue, bad)
 
 

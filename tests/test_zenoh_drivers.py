@@ -10,9 +10,10 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
+import numpy as np
 import py_trees
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -22,7 +23,15 @@ from py_trees.common import Status
 from trusstouch.bt.recognise_beam import create_recognise_beam_subtree
 from trusstouch.drivers import keys
 from trusstouch.drivers.gripper_client import ZenohGripper
-from trusstouch.drivers.protocol import OPS, ProtocolError, parse_request
+from trusstouch.drivers.protocol import (
+    OPS,
+    ProtocolError,
+    observation_from_json,
+    parse_climber_request,
+    parse_designer_request,
+    parse_request,
+    parse_world_request,
+)
 from trusstouch.drivers.session import open_session
 from trusstouch.skills.dataset import load_dataset
 from trusstouch.skills.gripper_interface import RequestState
@@ -209,6 +218,108 @@ def test_oversized_payload_is_refused() -> None:
         parse_request("fly", b"")
 
 
+@pytest.mark.parametrize(
+    ("parse", "op", "payload", "code", "message"),
+    [
+        (
+            parse_request,
+            "rotate",
+            b'{"shift_deg": NaN}',
+            "bad_value",
+            "rotate request: shift_deg: must be a finite number, got nan",
+        ),
+        (
+            parse_request,
+            "rotate",
+            b'{"shift_deg": 400}',
+            "bad_value",
+            "rotate request: shift_deg: must be less than or equal to 360, got 400",
+        ),
+        (
+            parse_request,
+            "grasp",
+            b'{"force": 1}',
+            "bad_payload",
+            "grasp request: force: unknown key; expected one of []",
+        ),
+        (
+            parse_world_request,
+            "load",
+            b'{"set": 1, "aoa_deg": -Infinity}',
+            "bad_value",
+            "load request: aoa_deg: must be a finite number, got -inf",
+        ),
+        (
+            parse_world_request,
+            "load",
+            b'{"member": "L50x50x5", "set": "1"}',
+            "bad_payload",
+            "load request: (top): takes either a member or a set",
+        ),
+        (
+            parse_climber_request,
+            "move",
+            b'{"member": "h1.0", "t": 0.2, "then": ["d0.0a", NaN]}',
+            "bad_value",
+            "move request: then[1]: must be a finite number, got nan",
+        ),
+        (
+            parse_climber_request,
+            "move",
+            b'{"member": "h1.0", "t": 0.2, "tolerance": null}',
+            "bad_value",
+            "move request: tolerance: must not be null",
+        ),
+        (
+            parse_designer_request,
+            "cancel",
+            b'{"job": 7}',
+            "bad_value",
+            "cancel request: job: must be a valid string, got 7",
+        ),
+    ],
+)
+def test_a_refusal_names_the_request_the_key_and_the_problem(
+    parse: Callable[[str, bytes], dict[str, object]],
+    op: str,
+    payload: bytes,
+    code: str,
+    message: str,
+) -> None:
+    with pytest.raises(ProtocolError) as refused:
+        parse(op, payload)
+    assert (refused.value.code, str(refused.value)) == (code, message)
+
+
+def test_every_problem_of_a_request_is_refused_on_one_line() -> None:
+    with pytest.raises(ProtocolError) as refused:
+        parse_climber_request("move", b'{"t": 2, "speed": 1}')
+    assert refused.value.code == "bad_payload"  # a key missing, another unknown
+    assert str(refused.value) == (
+        "move request: member: required; "
+        "move request: t: must be less than or equal to 1, got 2; "
+        "move request: speed: unknown key; expected one of ['member', 't', 'then', 'tolerance']"
+    )
+
+
+def test_a_request_is_read_as_its_model_reads_it() -> None:
+    assert parse_world_request("load", b'{"set": 1}') == {"set": "1"}  # a set named by number
+    assert parse_request("rotate", b'{"shift_deg": 5}') == {"shift_deg": 5.0}
+    assert parse_climber_request("route", b'{"goal": "h2.0"}') == {"goal": "h2.0"}
+
+
+def test_a_malformed_observation_in_a_reply_names_the_key() -> None:
+    obs = observation_from_json({"fsr": [3, 4], "encoder_mm": [1, 2.5]})
+    assert obs.fsr.dtype == np.int16
+    assert obs.encoder_mm.tolist() == [1.0, 2.5]
+    with pytest.raises(ProtocolError) as refused:
+        observation_from_json({"fsr": [3, 4.5], "encoder_mm": [1.0, float("nan")]})
+    assert str(refused.value) == (
+        "observation: fsr[1]: must be a valid integer, got 4.5; "
+        "observation: encoder_mm[1]: must be a finite number, got nan"
+    )
+
+
 def test_driver_lost_mid_grasp_then_picked_up_again(model: TactileModel) -> None:
     port = _free_port()
     node = Node(port, "--real-time").start()
@@ -290,7 +401,9 @@ def test_world_control(node: Node, model: TactileModel) -> None:
         ok, text = world("load", {"member": "NOPE"})
         assert not ok
         assert "bad_value" in text
-        assert "either a member or a set" in world("load", {"member": "L50x50x5", "set": "1"})[1]
+        both = world("load", {"member": "L50x50x5", "set": "1"})[1]
+        assert "bad_payload" in both
+        assert "load request: (top): takes either a member or a set" in both
         assert world("load", {"set": "1"})[0]
         assert world("reset", {})[0]  # back to the T 50 the node started with
 
