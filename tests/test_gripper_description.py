@@ -88,8 +88,7 @@ def test_a_file_of_another_kind_is_one_line(tmp_path: Path) -> None:
         "not a gripper description"
     ]
     assert _problems("- 1\n") == [
-        "g.yaml:1: schema: required: a gripper description declares "
-        "'schema: trusstouch-gripper/1'"
+        "g.yaml:1: schema: required: a gripper description declares 'schema: trusstouch-gripper/1'"
     ]
     with pytest.raises(GripperDescriptionError, match="cannot read gripper description"):
         load_gripper(tmp_path / "nope.yaml")
