@@ -49,6 +49,7 @@ from pydantic import (
 
 from trusstouch.bt.behaviours import NAMESPACE
 from trusstouch.bt.blackboard import scoped
+from trusstouch.bt.btcpp import SCHEMA, load_mission_xml
 from trusstouch.bt.params import param_problems
 from trusstouch.skills.errors import InputError
 from trusstouch.skills.schema import (
@@ -293,10 +294,14 @@ def _skill_problems(
 
 
 def load_mission(path: str | Path, skills: dict[str, Callable[..., Any]] | None = None) -> Mission:
-    """Read and validate a mission file; :class:`MissionError` lists every problem."""
-    doc = load_yaml(path, MissionError)
-    expect_schema(doc, "trusstouch-mission/1", "a mission file", MissionError)
+    """Read and validate a mission file, YAML or BT.CPP XML (``.xml``: ``bt.btcpp``);
+    :class:`MissionError` lists every problem."""
     skills = registered_skills() if skills is None else skills
+    if Path(path).suffix.lower() == ".xml":
+        doc = load_mission_xml(path, skills, MissionError)
+    else:
+        doc = load_yaml(path, MissionError)
+    expect_schema(doc, SCHEMA, "a mission file", MissionError)
     spec = validate(MissionFile, doc, MissionError, context={"skills": skills})
     problems = sorted(
         _skill_problems(spec.tree, ("tree",), skills), key=lambda p: doc.line(p[0]) or 0

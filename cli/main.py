@@ -245,6 +245,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_lazy("mission_commands", "render"))
     p.add_argument("mission", type=Path)
     p.add_argument("--out", type=Path, required=True)
+    p = mission.add_parser(
+        "export", help="write a mission as BehaviorTree.CPP v4 XML (for Groot2) or as YAML"
+    )
+    p.set_defaults(func=_lazy("mission_commands", "export"))
+    p.add_argument("mission", type=Path, help="a mission file, YAML or BT.CPP XML (.xml)")
+    p.add_argument("--format", choices=["btcpp", "yaml"], default="btcpp")
+    p.add_argument("--out", type=Path, help="the file to write (default: standard output)")
     p = mission.add_parser("run", help="run a mission on the embedded simulator")
     p.set_defaults(func=_lazy("mission_commands", "run"))
     p.add_argument("mission", type=Path)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,7 @@ from trusstouch.bt.missions import (
     build_tree,
     load_mission,
     parse_fault,
+    registered_skills,
     route_targets,
     unknown_members,
 )
@@ -121,6 +123,31 @@ def render(args: argparse.Namespace) -> int:
     else:
         raise InputError(f"render to .dot, .png or .svg, not {out.suffix!r}")
     print(out)
+    return 0
+
+
+def export(args: argparse.Namespace) -> int:
+    """Write the mission as BT.CPP v4 XML (with its TreeNodesModel) or as YAML."""
+    import yaml
+
+    from trusstouch.bt.btcpp import export_mission
+    from trusstouch.skills.files import write_text_atomic
+
+    mission = load_mission(args.mission)
+    data = mission.document.data
+    tower = mission.tower_path()
+    if tower is not None and args.out is not None:  # the path stays right from --out's folder
+        moved = os.path.relpath(tower, args.out.parent)
+        data = {**data, "world": {**data["world"], "tower": moved}}
+    if args.format == "btcpp":
+        text = export_mission(data, registered_skills())
+    else:
+        text = yaml.safe_dump(data, sort_keys=False, allow_unicode=True)
+    if args.out is None:
+        sys.stdout.write(text)
+    else:
+        write_text_atomic(args.out, text)
+        print(f"{args.out}: {mission.name!r} as {args.format}")
     return 0
 
 
