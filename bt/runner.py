@@ -17,7 +17,7 @@ import uuid
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, Protocol
 
 import py_trees
 from py_trees.common import Status
@@ -162,12 +162,26 @@ class StatusChanges(py_trees.visitors.VisitorBase):
         return out
 
 
+class Monitor(Protocol):
+    """Something that watches a run's tree as it goes (a Groot2 bridge): ``update`` after
+    every tick, ``close`` once when the run ends."""
+
+    def update(self) -> None: ...
+
+    def close(self) -> None: ...
+
+
+Watch = Callable[[Mission, py_trees.behaviour.Behaviour], Monitor]
+"""Builds a :class:`Monitor` of the mission's tree when a run starts."""
+
+
 class MissionRun:
     """A mission's tree ticked one step at a time, so that a loop can interleave other work
     (the ground-station link) and pause or abort it. Set up with ``drivers`` (``gripper=``,
     and ``climber=`` on a climbing robot); each tick's changed nodes and belief go to every
-    sink (a JSONL log, a zenoh publisher). The tree's keys are in ``scope`` (by default
-    named after the mission: ``bt.blackboard``); ``results`` are given without it."""
+    sink (a JSONL log, a zenoh publisher), and each ``watch`` builds a monitor of the tree.
+    The tree's keys are in ``scope`` (by default named after the mission:
+    ``bt.blackboard``); ``results`` are given without it."""
 
     def __init__(
         self,
@@ -178,6 +192,7 @@ class MissionRun:
         sinks: Sequence[Sink] = (),
         max_s: float = 600.0,
         scope: str | None = None,
+        watch: Sequence[Watch] = (),
     ) -> None:
         self.clock, self.sinks, self.max_s = clock, sinks, max_s
         self.start = clock()
@@ -196,6 +211,7 @@ class MissionRun:
         self.climber: Climber | None = drivers.get("climber")
         self._climber_logged: dict[str, Any] | None = None
         self._result: RunResult | None = None
+        self.monitors = [make(mission, self.root) for make in watch]
         self._log()  # tick 0: the climber's state at the start
 
     def key(self, key: str) -> str:
@@ -219,6 +235,8 @@ class MissionRun:
         self.tree.tick()
         self.ticks += 1
         self._log()
+        for monitor in self.monitors:
+            monitor.update()
         if self.root.status is Status.SUCCESS:
             return self._finish("SUCCESS", "mission complete")
         if self.root.status is Status.FAILURE:
@@ -272,6 +290,8 @@ class MissionRun:
             if not k[inside:].startswith(NAMESPACE)
         }
         self.tree.shutdown()
+        for monitor in self.monitors:
+            monitor.close()
         self._result = RunResult(status, reason, self.ticks, self.clock() - self.start, results)
         log.info("%s: %s after %d ticks (%s)", self.tree.root.name, status, self.ticks, reason)
         return self._result
@@ -287,11 +307,12 @@ def tick_mission(
     max_s: float = 600.0,
     on_tick: Callable[[int], None] | None = None,
     abort: Callable[[], str | None] | None = None,
+    watch: Sequence[Watch] = (),
 ) -> RunResult:
     """Run the mission to its end (:class:`MissionRun`), calling ``wait()`` between ticks
     and ``on_tick(tick)`` after each; when ``abort()`` gives a reason the run ends
     ABORTED."""
-    run = MissionRun(mission, model, drivers, clock, sinks, max_s)
+    run = MissionRun(mission, model, drivers, clock, sinks, max_s, watch=watch)
     while True:
         reason = abort() if abort is not None else None
         if reason is not None:

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from trusstouch.bt.missions import Mission
-from trusstouch.bt.runner import TICK_S, RunResult, Sink, jsonl_sink, tick_mission
+from trusstouch.bt.runner import TICK_S, RunResult, Sink, Watch, jsonl_sink, tick_mission
 from trusstouch.drivers.climber_client import ZenohClimber
 from trusstouch.drivers.gripper_client import ZenohGripper
 from trusstouch.drivers.session import TlsFiles
@@ -38,11 +38,14 @@ def run_mission(
     max_sim_s: float = 1800.0,
     faults: ClimberFaults | None = None,
     on_climber: Callable[[SimClimber], None] | None = None,
+    watch: Sequence[Watch] = (),
+    pace: float = 0.0,
 ) -> RunResult:
     """Run the mission against the in-process simulator, in simulated time: a row of
     members for the gripper, or a tower for the climbing robot (``on_climber`` sees the
     robot before it closes, e.g. to draw its path). ``faults`` replace the mission's
-    ``world.faults``."""
+    ``world.faults``; ``watch`` builds monitors of the tree (a Groot2 bridge); ``pace``
+    is wall seconds per simulated second (1: real time, for a viewer; 0: at once)."""
     if faults is None:
         given: dict[str, Any] = dict(mission.faults)
         faults = ClimberFaults(**given)
@@ -51,6 +54,8 @@ def run_mission(
 
     def advance() -> None:
         clock.advance(TICK_S)
+        if pace > 0:
+            time.sleep(TICK_S * pace)
 
     with GraspWorld(load_gripper()) as world:
         if mission.start is not None:
@@ -60,7 +65,9 @@ def run_mission(
                 tower, world, clock, (s.member, s.at, s.angle_deg), seed, faults
             ) as climber:
                 drivers = {"climber": climber, "gripper": FreeGripper(climber)}
-                result = tick_mission(mission, model, drivers, clock, advance, sinks, max_sim_s)
+                result = tick_mission(
+                    mission, model, drivers, clock, advance, sinks, max_sim_s, watch=watch
+                )
                 if on_climber is not None:
                     on_climber(climber)
                 return result
@@ -68,7 +75,8 @@ def run_mission(
             raise InputError(f"{mission.source}: the world needs members or a tower to run")
         members = [SimMember(catalogue.member(m.member), m.aoa_deg) for m in mission.world]
         gripper = SimGripper(world, members, clock, seed=seed)
-        return tick_mission(mission, model, {"gripper": gripper}, clock, advance, sinks, max_sim_s)
+        drivers = {"gripper": gripper}
+        return tick_mission(mission, model, drivers, clock, advance, sinks, max_sim_s, watch=watch)
 
 
 def run_mission_over_zenoh(
@@ -80,6 +88,7 @@ def run_mission_over_zenoh(
     sinks: Sequence[Sink] = (),
     max_s: float = 600.0,
     tls: TlsFiles | None = None,
+    watch: Sequence[Watch] = (),
 ) -> RunResult:
     """Run the mission in wall time against drivers reached over zenoh: a gripper driver,
     or for a tower mission the climbing robot's node."""
@@ -94,10 +103,12 @@ def run_mission_over_zenoh(
     if mission.start is not None:
         with ZenohClimber(robot, connect=connect, tls=tls) as climber:
             drivers = {"climber": climber, "gripper": FreeGripper(climber)}
-            return tick_mission(mission, model, drivers, time.monotonic, wait, sinks, max_s)
+            return tick_mission(
+                mission, model, drivers, time.monotonic, wait, sinks, max_s, watch=watch
+            )
     with ZenohGripper(robot, gripper_id, connect=connect, tls=tls) as gripper:
         return tick_mission(
-            mission, model, {"gripper": gripper}, time.monotonic, wait, sinks, max_s
+            mission, model, {"gripper": gripper}, time.monotonic, wait, sinks, max_s, watch=watch
         )
 
 
@@ -111,8 +122,11 @@ def run_mission_file(
     robot: str = "sim-robot",
     tls: TlsFiles | None = None,
     on_climber: Callable[[SimClimber], None] | None = None,
+    watch: Sequence[Watch] = (),
+    pace: float = 0.0,
 ) -> RunResult:
-    """Run on the embedded simulator, or over zenoh when ``zenoh_connect`` is given."""
+    """Run on the embedded simulator (at ``pace``: ``run_mission``), or over zenoh when
+    ``zenoh_connect`` is given."""
     model = TactileModel.load(model_path)
     with contextlib.ExitStack() as stack:
         sinks = list(extra_sinks)
@@ -121,6 +135,8 @@ def run_mission_file(
             sinks.append(jsonl_sink(stack.enter_context(open(log_path, "w"))))
         if zenoh_connect:
             return run_mission_over_zenoh(
-                mission, model, zenoh_connect, robot, sinks=sinks, tls=tls
+                mission, model, zenoh_connect, robot, sinks=sinks, tls=tls, watch=watch
             )
-        return run_mission(mission, model, sinks, seed, on_climber=on_climber)
+        return run_mission(
+            mission, model, sinks, seed, on_climber=on_climber, watch=watch, pace=pace
+        )

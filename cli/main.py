@@ -283,6 +283,21 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="also publish each tick's snapshot on zenoh for live viewers",
     )
+    p.add_argument(
+        "--groot2",
+        type=int,
+        nargs="?",
+        const=1667,
+        metavar="PORT",
+        help="serve the running tree to Groot2 (BT.CPP's Groot2Publisher; default port 1667)",
+    )
+    p.add_argument(
+        "--pace",
+        type=float,
+        default=0.0,
+        metavar="FACTOR",
+        help="embedded simulator: wall seconds per simulated second (1: real time, to watch)",
+    )
     p.add_argument("--robot", default="sim-robot", help="robot name in the zenoh keys")
     p.add_argument("--connect", action="append", help="zenoh endpoint to connect to")
     p.add_argument("--listen", action="append", help="zenoh endpoint to listen on")

@@ -172,7 +172,14 @@ def run(args: argparse.Namespace) -> int:
         "robot": args.robot,
         "tls": tls_files(args),
         "on_climber": keep,
+        "pace": args.pace,
     }
+    if args.groot2 is not None:
+        from trusstouch.drivers.groot2_bridge import Groot2Bridge
+
+        port = int(args.groot2)
+        over["watch"] = [lambda m, root: Groot2Bridge(m, root, port)]
+        print(f"Groot2: connect to port {port} (the tree is served while the mission runs)")
     started = time.perf_counter()
     if args.publish:
         from trusstouch.drivers.snapshot_publisher import SnapshotPublisher
