@@ -190,6 +190,12 @@ def test_xml_errors_name_file_line_and_key(
     )
 
 
+def test_render_reads_xml(tmp_path: Path) -> None:
+    out = tmp_path / "pair.dot"
+    assert main(["mission", "render", str(HANDWRITTEN), "--out", str(out)]) == 0
+    assert '"Recognise or let go"' in out.read_text()
+
+
 def test_a_tree_written_in_bt_cpp_style_runs_in_our_runner(small_model: TactileModel) -> None:
     mission = load_mission(HANDWRITTEN)
     result = run_mission(mission, small_model, seed=0)
