@@ -24,6 +24,8 @@ from trusstouch.skills.sensor_model import SensorModel
 from trusstouch.skills.tactile import SensorFault
 
 NAMESPACE = "/recognise_beam"
+RESULTS = ("member", "aoa_deg", "confidence", "grasps", "history")
+"""What a recognition publishes under :data:`NAMESPACE` (``history`` is new each time)."""
 
 
 class RecogniseBeamLeaf(py_trees.behaviour.Behaviour):
@@ -259,7 +261,7 @@ class PublishResult(RecogniseBeamLeaf):
     def __init__(self, name: str = "Publish result", namespace: str = NAMESPACE) -> None:
         super().__init__(name, namespace)
         self.bb.register_key("recogniser", access=Access.READ)
-        for key in ("member", "aoa_deg", "confidence", "grasps", "history"):
+        for key in RESULTS:
             self.bb.register_key(key, access=Access.WRITE)
 
     def update(self) -> Status:

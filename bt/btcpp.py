@@ -35,6 +35,7 @@ from typing import Any, Union
 import yaml
 from lxml import etree
 
+from trusstouch.bt.behaviours import RESULTS
 from trusstouch.bt.params import params_model
 from trusstouch.skills.schema import Document, Loc, SchemaError, dotted
 
@@ -47,8 +48,6 @@ CONTROLS: dict[tuple[str, bool], str] = {
 }
 """(composite, memory) -> the BT.CPP control node that behaves the same."""
 KINDS = {xml: kind for kind, xml in CONTROLS.items()}
-RESULTS = ("member", "aoa_deg", "confidence", "grasps", "history")
-"""What a skill's recognition leaves (``/recognise_beam/<key>``), for its output ports."""
 OUT = "out_"
 MAX_DEPTH = 32
 """How deep SubTrees may nest (deeper is taken for a SubTree that includes itself)."""

@@ -22,7 +22,7 @@ from typing import IO, Any, Protocol
 import py_trees
 from py_trees.common import Status
 
-from trusstouch.bt.behaviours import NAMESPACE
+from trusstouch.bt.behaviours import NAMESPACE, RESULTS
 from trusstouch.bt.blackboard import owned, read, reader, reset, scope_for, scoped, tree_scope
 from trusstouch.bt.climb import CLIMB
 from trusstouch.bt.missions import Mission, build_tree
@@ -35,6 +35,14 @@ log = logging.getLogger(__name__)
 TICK_S = 0.05
 FAILURES = (f"{CLIMB}/failure", f"{NAMESPACE}/failure")
 """Where a mission's failure is said: the climbing's, else the recognition's."""
+WATCHED = (
+    f"{NAMESPACE}/recogniser",
+    f"{NAMESPACE}/observation",
+    f"{CLIMB}/steps",
+    *(f"{NAMESPACE}/{k}" for k in RESULTS),
+)
+"""What the run log reports as it changes: the belief, the last grasp, the recognitions
+published, the climbed steps."""
 
 
 @dataclass(frozen=True)
@@ -139,13 +147,34 @@ class StatusChanges(py_trees.visitors.VisitorBase):
         self.visited: list[py_trees.behaviour.Behaviour] = []
         self.last: dict[uuid.UUID, str] = {}
         self.live: dict[uuid.UUID, py_trees.behaviour.Behaviour] = {}
+        self.ids: dict[uuid.UUID, int] = {}
+        """Each node's number in the log, given in the order they are first seen."""
+        self.grown = True
+        """A node not yet numbered was ticked (a route built a step): send the tree."""
 
     def run(self, behaviour: py_trees.behaviour.Behaviour) -> None:
         self.visited.append(behaviour)
+        if behaviour.id not in self.ids:
+            self.grown = True
 
-    def take(self) -> list[dict[str, str]]:
-        """``{node, status, message}`` for each node whose status changed since the last
-        call, in the order the tick visited them."""
+    def structure(self, root: py_trees.behaviour.Behaviour) -> list[dict[str, Any]]:
+        """The tree now, ``{id, name, kind, parent}`` per node, parents before children and
+        children in order."""
+        self.grown = False
+        out: list[dict[str, Any]] = []
+
+        def walk(node: py_trees.behaviour.Behaviour, parent: int | None) -> None:
+            number = self.ids.setdefault(node.id, len(self.ids))
+            out.append({"id": number, "name": node.name, "kind": _kind(node), "parent": parent})
+            for child in node.children:
+                walk(child, number)
+
+        walk(root, None)
+        return out
+
+    def take(self) -> list[dict[str, Any]]:
+        """``{id, node, status, message}`` for each node whose status changed since the
+        last call, in the order the tick visited them."""
         candidates = {n.id: n for n in self.visited}
         candidates.update((k, v) for k, v in self.live.items() if k not in candidates)
         self.visited = []
@@ -154,12 +183,31 @@ class StatusChanges(py_trees.visitors.VisitorBase):
             status = node.status.value
             if self.last.get(key, Status.INVALID.value) != status:
                 self.last[key] = status
-                out.append({"node": node.name, "status": status, "message": node.feedback_message})
+                out.append(
+                    {
+                        "id": self.ids.get(key),
+                        "node": node.name,
+                        "status": status,
+                        "message": node.feedback_message,
+                    }
+                )
             if node.status is Status.INVALID:
                 self.live.pop(key, None)
             else:
                 self.live[key] = node
         return out
+
+
+def _kind(node: py_trees.behaviour.Behaviour) -> str:
+    for cls, kind in (
+        (py_trees.composites.Sequence, "sequence"),
+        (py_trees.composites.Selector, "selector"),
+        (py_trees.composites.Parallel, "parallel"),
+        (py_trees.decorators.Decorator, "decorator"),
+    ):
+        if isinstance(node, cls):
+            return kind
+    return "leaf"
 
 
 class Monitor(Protocol):
@@ -199,9 +247,7 @@ class MissionRun:
         with tree_scope(scope_for(mission.name) if scope is None else scope) as self.scope:
             self.root = build_tree(mission)
         reset(self.root)
-        self.reader = reader(
-            "Mission run", [self.key(k) for k in (*FAILURES, f"{NAMESPACE}/recogniser")]
-        )
+        self.reader = reader("Mission run", [self.key(k) for k in (*FAILURES, *WATCHED)])
         self.tree = py_trees.trees.BehaviourTree(self.root)
         self.changes = StatusChanges()
         if sinks:
@@ -211,6 +257,8 @@ class MissionRun:
         self.climber: Climber | None = drivers.get("climber")
         self._climber_logged: dict[str, Any] | None = None
         self._result: RunResult | None = None
+        self._logged: dict[str, Any] = {}
+        """What of the watched keys the log has reported (to report each change once)."""
         self.monitors = [make(mission, self.root) for make in watch]
         self._log()  # tick 0: the climber's state at the start
 
@@ -268,17 +316,67 @@ class MissionRun:
         changed = self.changes.take() if self.ticks else []
         climber = self._climber_state()
         climber_changed = climber != self._climber_logged
-        if changed or climber_changed:
+        rec = read(self.reader, self.key(f"{NAMESPACE}/recogniser"))
+        news = self._news(rec)
+        if changed or climber_changed or news:
             entry = {
                 "tick": self.ticks,
                 "time_s": round(self.clock() - self.start, 3),
                 "changed": changed,
-                "belief": _belief_snapshot(read(self.reader, self.key(f"{NAMESPACE}/recogniser"))),
+                "belief": _belief_snapshot(rec),
+                **news,
             }
             if climber_changed:
                 entry["climber"] = self._climber_logged = climber
             for sink in self.sinks:
                 sink(entry)
+
+    def _news(self, rec: Any) -> dict[str, Any]:
+        """What changed since the last entry beyond statuses: the tree's shape (``tree``),
+        the posterior after a grasp (``grid``), the grasp's readings (``grasp``), a finished
+        recognition (``recognition``) and the climbed steps (``steps``)."""
+        news: dict[str, Any] = {}
+        if self.changes.grown:
+            news["tree"] = self.changes.structure(self.root)
+        if rec is not None and rec.grasps and self._once("grid", rec, rec.grasps):
+            step = rec.result.history[-1]
+            news["grid"] = {
+                "members": list(rec.belief.members),
+                "aoas_deg": [float(a) for a in rec.belief.aoas_deg],
+                "p": [[round(float(p), 5) for p in row] for row in step.belief],
+                "next_shift_deg": step.next_shift_deg,
+            }
+        history = read(self.reader, self.key(f"{NAMESPACE}/history"))
+        if history is not None and self._once("recognition", history):
+            news["recognition"] = {
+                k: _jsonable(read(self.reader, self.key(f"{NAMESPACE}/{k}"))) for k in RESULTS[:-1]
+            }
+        obs = read(self.reader, self.key(f"{NAMESPACE}/observation"))
+        if obs is not None and self._once("grasp", obs):
+            news["grasp"] = {
+                "fsr": [int(v) for v in obs.fsr],
+                "encoder_mm": [round(float(v), 3) for v in obs.encoder_mm],
+            }
+        steps = read(self.reader, self.key(f"{CLIMB}/steps")) or []
+        if steps and self._once("steps", len(steps)):
+            news["steps"] = _jsonable(steps)
+        return news
+
+    def _once(self, what: str, *version: Any) -> bool:
+        """Whether ``what`` is at a ``version`` (objects by identity, numbers by value) the
+        log has not reported yet. The objects are kept, so that their ids stay theirs."""
+        seen = self._logged.get(what)
+        if (
+            seen is not None
+            and len(seen) == len(version)
+            and all(
+                a is b or (isinstance(a, int) and a == b)
+                for a, b in zip(seen, version, strict=True)
+            )
+        ):
+            return False
+        self._logged[what] = version
+        return True
 
     def _finish(self, status: str, reason: str) -> RunResult:
         self._log()  # what stopping the tree changed (an abort, running out of time)

@@ -23,7 +23,7 @@ from trusstouch.sim.climber import ClimberFaults, SimClimber
 from trusstouch.sim.grasp import GraspWorld
 from trusstouch.sim.gripper_description import load_gripper
 from trusstouch.sim.sim_gripper import SimClock, SimGripper, SimMember
-from trusstouch.sim.truss import load_tower
+from trusstouch.sim.truss import Tower, load_tower
 from trusstouch.skills.catalogue import load_catalogue
 from trusstouch.skills.climber_interface import FreeGripper
 from trusstouch.skills.errors import InputError
@@ -65,8 +65,9 @@ def run_mission(
                 tower, world, clock, (s.member, s.at, s.angle_deg), seed, faults
             ) as climber:
                 drivers = {"climber": climber, "gripper": FreeGripper(climber)}
+                shown = _with_world(sinks, {"tower": tower_json(tower)}, climber.pose)
                 result = tick_mission(
-                    mission, model, drivers, clock, advance, sinks, max_sim_s, watch=watch
+                    mission, model, drivers, clock, advance, shown, max_sim_s, watch=watch
                 )
                 if on_climber is not None:
                     on_climber(climber)
@@ -76,7 +77,49 @@ def run_mission(
         members = [SimMember(catalogue.member(m.member), m.aoa_deg) for m in mission.world]
         gripper = SimGripper(world, members, clock, seed=seed)
         drivers = {"gripper": gripper}
-        return tick_mission(mission, model, drivers, clock, advance, sinks, max_sim_s, watch=watch)
+        row = {"row": [{"member": m.member, "aoa_deg": m.aoa_deg} for m in mission.world]}
+        shown = _with_world(sinks, row, lambda: {"index": gripper.index})
+        return tick_mission(mission, model, drivers, clock, advance, shown, max_sim_s, watch=watch)
+
+
+def tower_json(tower: Tower) -> dict[str, Any]:
+    """A tower for viewers: each member's name, profile and ends (metres)."""
+    return {
+        "id": tower.id,
+        "members": [
+            {
+                "name": m.name,
+                "profile": m.member.id,
+                "start": [round(float(v), 4) for v in m.start],
+                "end": [round(float(v), 4) for v in m.end],
+            }
+            for m in tower.members
+        ],
+    }
+
+
+def _with_world(
+    sinks: Sequence[Sink], world: dict[str, Any], pose: Callable[[], Any]
+) -> list[Sink]:
+    """The sinks, given what only the simulator knows: the world with the first entry (the
+    truth a viewer shows beside what was recognised) and the robot's pose when it moved."""
+    if not sinks:
+        return []
+    told: dict[str, Any] = {}
+
+    def tell(entry: dict[str, Any]) -> None:
+        extra: dict[str, Any] = {}
+        if not told:
+            extra["world"] = world
+        now = pose()
+        if told.get("pose") != now:
+            extra["pose"] = told["pose"] = now
+        told["world"] = True
+        shown = {**entry, **extra}
+        for sink in sinks:
+            sink(shown)
+
+    return [tell]
 
 
 def run_mission_over_zenoh(

@@ -16,6 +16,7 @@ import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -146,6 +147,26 @@ class SimClimber:
 
     def gripper(self, end: int) -> ClimberEnd:
         return self.ends[end]
+
+    def pose(self) -> list[dict[str, Any] | None]:
+        """Where each gripper is, for viewers: its member, how far along it, the point
+        (metres) and the frame angle; None for a parked gripper."""
+        out: list[dict[str, Any] | None] = []
+        for here in self.at:
+            if here is None:
+                out.append(None)
+                continue
+            member = self.tower.members[here.member]
+            point = [round(float(v), 4) for v in member.point(here.t)]
+            out.append(
+                {
+                    "member": member.name,
+                    "t": round(here.t, 4),
+                    "point": point,
+                    "angle_deg": here.angle_deg,
+                }
+            )
+        return out
 
     def map_member(self, member: str) -> str:
         return self.tower.members[self._index(member)].member.id
