@@ -8,7 +8,7 @@ PACKAGES := cli skills sim designer bt drivers reports jobs studies
 SOURCES := $(wildcard $(addsuffix /*.py,$(PACKAGES)))
 DEMO_DIR ?= demo-output
 
-.PHONY: env demo test test-fast lint typecheck bench clean
+.PHONY: env demo test test-fast lint typecheck browser bench clean
 
 env: $(LINK_STAMP)
 
@@ -39,11 +39,18 @@ lint: env
 typecheck: env
 	$(BIN)/mypy $(addprefix -p trusstouch.,$(PACKAGES))
 
-test: lint typecheck
+# The monitor's tests drive Debian's Chromium and ChromeDriver: installed when missing
+# (apt, as root: CI runs so).
+browser:
+	@command -v chromium >/dev/null && command -v chromedriver >/dev/null || \
+		(apt-get update -qq && DEBIAN_FRONTEND=noninteractive \
+		apt-get install -y -qq --no-install-recommends chromium chromium-driver)
+
+test: lint typecheck browser
 	$(BIN)/python -m pytest
 
 # Everything but the end-to-end tests marked slow (whole missions, subprocess nodes, MAVProxy).
-test-fast: lint typecheck
+test-fast: lint typecheck browser
 	$(BIN)/python -m pytest -m "not slow"
 
 bench: env
@@ -57,6 +64,7 @@ bench: env
 	$(BIN)/python bench/bench_tower_reach.py
 	$(BIN)/python bench/bench_designer.py
 	$(BIN)/python bench/bench_tolerance.py
+	$(BIN)/python bench/bench_monitor.py
 
 clean:
-	rm -rf $(VENV) build *.egg-info $(DEMO_DIR) bench-missions
+	rm -rf $(VENV) build *.egg-info $(DEMO_DIR) bench-missions test-artifacts

@@ -21,12 +21,13 @@ from pathlib import Path
 from markupsafe import Markup
 
 from trusstouch.bt.missions import load_mission, route_targets
-from trusstouch.bt.runner import jsonl_sink
+from trusstouch.bt.runner import jsonl_sink, read_log
 from trusstouch.cli.compose import run_mission
 from trusstouch.reports.aoa_convention import aoa_convention_figure
 from trusstouch.reports.dataset_plots import pattern_pair_figure, summed_fsr_figure
 from trusstouch.reports.grasp_figure import show_grasp
 from trusstouch.reports.html import Section, write_report
+from trusstouch.reports.monitor_page import write_replay
 from trusstouch.reports.realism import realism_report
 from trusstouch.reports.tower_report import (
     STEP_HEADER,
@@ -113,6 +114,7 @@ def run_demo(
             on_climber=lambda c: records.append(ClimbRecord.of(c)),
         )
     route = [(t.member, t.at) for t in route_targets(mission)]
+    write_replay(read_log(out_dir / "mission.jsonl"), out_dir / "replay.html", mission.name)
     tower_page = write_tower_report(
         out_dir / "tower",
         catalogue,
@@ -170,7 +172,9 @@ def run_demo(
                     Markup(
                         "{} after {} ticks, {:.1f} simulated s ({}). Every tick's changed nodes"
                         " and belief are in <code>mission.jsonl</code>."
-                        " <a href='tower/tower.html'>The inspection report</a>."
+                        " <a href='tower/tower.html'>The inspection report</a>;"
+                        " <a href='replay.html'>the mission replayed</a> (tree, belief, pads,"
+                        " tower; a time slider)."
                     ).format(run.status, run.ticks, run.sim_s, run.reason)
                 ],
                 [(STEP_HEADER, tower_rows)],

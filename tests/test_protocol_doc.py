@@ -29,6 +29,8 @@ def test_every_key_of_the_code_is_documented() -> None:
         keys.gripper_alive("<robot>", "<id>"),
         keys.gripper_state("<robot>", "<id>"),
         keys.skill_snapshot("<robot>"),
+        keys.skill_history("<robot>"),
+        keys.skill_alive("<robot>"),
     }
     code |= {keys.sim_world(op) for op in WORLD_OPS}
     code |= {keys.climber_request("<robot>", op) for op in CLIMBER_OPS}
