@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -11,7 +13,53 @@ from tqdm import tqdm
 from trusstouch.designer.linsolve import SOLVER_NAMES
 from trusstouch.designer.state import IterationRecord
 from trusstouch.skills.errors import InputError
-from trusstouch.studies.design_run import CASES, DesignRequest, load_request, run_design
+from trusstouch.studies.design_run import (
+    CASES,
+    GIB,
+    DesignLimits,
+    DesignRequest,
+    load_request,
+    run_design,
+)
+
+
+def _positive(kind: type[int] | type[float]) -> Callable[[str], float]:
+    """An argparse type: a positive, finite number of ``kind``."""
+
+    def parse(text: str) -> float:
+        try:
+            value = kind(text)
+        except ValueError:
+            value = 0
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"expected a positive {kind.__name__}, got {text!r}")
+        return value
+
+    return parse
+
+
+def add_limit_options(p: argparse.ArgumentParser) -> None:
+    """The size limits of a design (:class:`DesignLimits`), for `design` and
+    `serve designer`."""
+    d = DesignLimits()
+    p.add_argument(
+        "--max-elements",
+        type=_positive(int),
+        default=d.max_elements,
+        help=f"refuse a design of more elements (default {d.max_elements:,})",
+    )
+    p.add_argument(
+        "--max-memory-gib",
+        type=_positive(float),
+        default=d.max_memory_bytes / GIB,
+        help="refuse a design whose estimated peak memory is larger (GiB, default "
+        f"{d.max_memory_bytes / GIB:g})",
+    )
+
+
+def limits(args: argparse.Namespace) -> DesignLimits:
+    """The limits the ``--max-*`` options give."""
+    return DesignLimits(args.max_elements, round(args.max_memory_gib * GIB))
 
 
 def add_design_parser(sub: Any) -> None:
@@ -39,6 +87,7 @@ def add_design_parser(sub: Any) -> None:
     p.add_argument("--solver", choices=SOLVER_NAMES, default="auto", help="linear solver")
     p.add_argument("--out", type=Path, required=True, help="folder; the design goes in OUT/ID")
     p.add_argument("--resume", action="store_true", help="continue from OUT/ID/checkpoint.npz")
+    add_limit_options(p)
     p.set_defaults(func=design)
 
 
@@ -87,6 +136,7 @@ def _request(args: argparse.Namespace) -> DesignRequest:
 
 def design(args: argparse.Namespace) -> int:
     request = _request(args)
+    limits(args).check(request)
     bars: dict[str, tqdm[Any]] = {}
 
     def progress(label: str, r: IterationRecord) -> None:

@@ -197,16 +197,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--component-id", type=int, default=191, help="191: onboard computer")
     p.add_argument("--signing-key", type=Path, help="a file of 32 bytes: MAVLink 2 signing")
     p.add_argument(
+        "--signing-timestamp",
+        type=Path,
+        metavar="FILE",
+        help="where signing keeps its timestamps, so that a restarted link refuses replayed "
+        "packets (default: the key's file name + .timestamp, beside it)",
+    )
+    p.add_argument(
         "--connect", action="append", help="the robot's zenoh router (default: simulate it)"
     )
     p.add_argument("--robot", default="sim-robot", help="the robot's name on zenoh")
     _add_tls(p)
+
+    from trusstouch.cli.design_command import add_design_parser, add_limit_options
 
     p = serve.add_parser(
         "designer", help="the gripper topology designer as a zenoh service (queued requests)"
     )
     p.set_defaults(func=_lazy("serve_commands", "serve_designer"))
     p.add_argument("--out-dir", type=Path, required=True, help="designs go in OUT_DIR/<id>/")
+    add_limit_options(p)
     _add_node(p, robot="designer")
 
     p = serve.add_parser("gripper", help="bridge a real gripper's serial link to zenoh")
@@ -214,8 +224,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--serial", required=True, help="serial port, e.g. /dev/ttyACM0")
     p.add_argument("--baud", type=int, default=115200)
     _add_node(p, robot="robot")
-
-    from trusstouch.cli.design_command import add_design_parser
 
     add_design_parser(sub)
     from trusstouch.cli.tower_commands import add_tower_parser
@@ -308,6 +316,21 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SECONDS",
         help="wait up to this long for a subscriber before starting",
     )
+
+    p = sub.add_parser(
+        "monitor", help="a live web page of a running mission (or a replay of its run log)"
+    )
+    p.set_defaults(func=_lazy("monitor_command", "monitor"))
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("--robot", help="watch this robot's mission (mission run --publish)")
+    source.add_argument("--replay", type=Path, metavar="RUN.jsonl", help="replay a run log")
+    p.add_argument("--connect", action="append", metavar="ENDPOINT", help="zenoh router")
+    p.add_argument("--host", default="127.0.0.1", help="address the page is served on")
+    p.add_argument("--port", type=int, default=8765)
+    p.add_argument(
+        "--static", type=Path, metavar="OUT.html", help="with --replay: write a page, no server"
+    )
+    _add_tls(p)
 
     p = sub.add_parser("train", help="train the recogniser's model (forest + Gaussian stats)")
     p.set_defaults(func=_lazy("dataset_commands", "train"))

@@ -17,6 +17,7 @@ from trusstouch.drivers.session import TlsFiles, open_session
 from trusstouch.sim.sim_gripper import SimMember
 from trusstouch.skills.catalogue import load_catalogue
 from trusstouch.skills.errors import InputError
+from trusstouch.studies.design_run import gib
 
 Served = GripperNode | ClimberNode | DesignerNode
 
@@ -123,7 +124,15 @@ def serve_mavlink(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
     if mission.start is None:
         raise InputError(f"{args.mission}: not a tower mission (world.tower and world.start)")
-    key = None if args.signing_key is None else args.signing_key.read_bytes()
+    key, stamps = None, args.signing_timestamp
+    if args.signing_key is not None:
+        try:
+            key = args.signing_key.read_bytes()
+        except OSError as e:
+            raise InputError(f"cannot read the signing key {args.signing_key}: {e.strerror}") from e
+        stamps = stamps or args.signing_key.with_name(args.signing_key.name + ".timestamp")
+    elif stamps is not None:
+        raise InputError("--signing-timestamp needs --signing-key")
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
@@ -146,12 +155,19 @@ def serve_mavlink(args: argparse.Namespace) -> int:
             jobs = ClimberJobs(climber, model, clock, lambda: clock.advance(TICK_S), mission)
             robot = f"simulated robot on {tower.id}"
         link = GroundLink(
-            args.device, climber, jobs, args.system_id, args.component_id, signing_key=key
+            args.device,
+            climber,
+            jobs,
+            args.system_id,
+            args.component_id,
+            signing_key=key,
+            signing_timestamp=stamps,
         )
         stack.callback(link.close)
+        signing = f"signed, timestamps in {stamps}" if key else "unsigned"
         print(
             f"serving MAVLink on {args.device} as system {args.system_id} component "
-            f"{args.component_id} ({'signed' if key else 'unsigned'}) for the {robot}, "
+            f"{args.component_id} ({signing}) for the {robot}, "
             f"mission {mission.name}; Ctrl-C to stop",
             flush=True,
         )
@@ -163,8 +179,12 @@ def serve_mavlink(args: argparse.Namespace) -> int:
 
 
 def serve_designer(args: argparse.Namespace) -> int:
+    from trusstouch.cli.design_command import limits
+
+    design_limits = limits(args)
     return _serve(
         args,
-        lambda session: DesignerNode(session, args.out_dir),
-        f"the topology designer (designs in {args.out_dir})",
+        lambda session: DesignerNode(session, args.out_dir, design_limits),
+        f"the topology designer (designs in {args.out_dir}; at most "
+        f"{design_limits.max_elements:,} elements and {gib(design_limits.max_memory_bytes)})",
     )

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pydantic import PositiveInt
+
 from trusstouch.designer.problem import (
     Box,
     DesignProblem,
@@ -15,8 +17,8 @@ from trusstouch.skills.errors import InputError
 
 
 def force_inverter(
-    nelx: int = 60,
-    nely: int = 30,
+    nelx: PositiveInt = 60,
+    nely: PositiveInt = 30,
     *,
     volfrac: float = 0.3,
     rmin: float = 1.5,
@@ -52,11 +54,11 @@ def force_inverter(
 
 
 def gripper_finger(
-    nelx: int | None = None,
-    nely: int | None = None,
+    nelx: PositiveInt | None = None,
+    nely: PositiveInt | None = None,
     *,
     dim: int = 2,
-    nelz: int = 10,
+    nelz: PositiveInt = 10,
     alpha: float = 5.0,
     volfrac: float = 0.3,
     rmin: float | None = None,
@@ -78,8 +80,8 @@ def gripper_finger(
     """
     if dim not in (2, 3):
         raise InputError(f"dim must be 2 or 3, got {dim}")
-    nelx = nelx or (120 if dim == 2 else 40)
-    nely = nely or (60 if dim == 2 else 20)
+    nelx = (120 if dim == 2 else 40) if nelx is None else nelx
+    nely = (60 if dim == 2 else 20) if nely is None else nely
     shape = (nelx, nely) if dim == 2 else (nelx, nely, nelz)
     jaw_x, jaw_y = round(0.8 * nelx), round(0.2 * nely)
     pad = max(1, round(0.05 * nely))

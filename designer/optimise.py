@@ -1,8 +1,11 @@
 """The design loop: filter, analyse (one factorisation for state and adjoint), update by OC
-or MMA, until the design settles, the iteration limit, or a cancellation."""
+or MMA, until the design settles, the iteration limit, or a cancellation; and what a run
+takes in memory, known before it starts."""
 
 from __future__ import annotations
 
+import functools
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -46,6 +49,64 @@ class Design:
     iterations: int
     backend: str
     wall_time: float
+
+
+BASE_BYTES = 256 * 1024**2
+"""What a run takes besides its grid: the interpreter, numpy, scipy, matplotlib, exports."""
+ASSEMBLY_BYTES = 100.0
+"""Peak bytes of the stiffness assembly per element-matrix entry of the lower triangle."""
+FILTER_BYTES = 72.0
+"""Peak bytes of building the density filter per (element, neighbour) pair."""
+DIRECT_FIT = {2: (1750.0, 1.136), 3: (520.0, 1.5)}
+"""The direct (multifrontal) factorisation's peak bytes, ``c * dofs**e`` per dimension:
+fitted, with a margin of 10 %, to the peak resident memory of whole runs (2D grippers of
+120 x 60 to 1000 x 200 elements; 3D ones of 40 x 20 x 10 to 50 x 25 x 12, and the cube
+24 x 24 x 24, whose separators are the largest for its size, which sets the constant)."""
+
+
+@dataclass(frozen=True)
+class MemoryEstimate:
+    """The peak memory of a design run (bytes), by part: the stiffness assembly, the density
+    filter and the direct factorisation, besides ``BASE_BYTES``."""
+
+    assembly: float
+    filter: float
+    factorisation: float
+
+    @property
+    def total(self) -> float:
+        return BASE_BYTES + self.assembly + self.filter + self.factorisation
+
+
+def estimate_memory(problem: DesignProblem) -> MemoryEstimate:
+    """What :func:`optimise` and the figures of merit after it take at their peak, from the
+    grid's size and the filter radius alone (nothing is allocated). The figures are always
+    solved on the direct backend, whose factor outgrows every other backend's at every
+    size measured, so it stands for the solver whichever the loop takes. On the runs it was
+    fitted to (7 200 to 260 000 elements) it errs high, by 10 % to 80 %."""
+    shape = problem.shape
+    dim = len(shape)
+    elements = math.prod(shape)
+    dofs = dim * math.prod(n + 1 for n in shape)
+    entries = dim * 2**dim * (dim * 2**dim + 1) // 2  # an element matrix's lower triangle
+    c, e = DIRECT_FIT[dim]
+    return MemoryEstimate(
+        assembly=ASSEMBLY_BYTES * elements * entries,
+        filter=FILTER_BYTES * elements * filter_reach(problem.rmin, dim),
+        factorisation=c * float(dofs) ** e,
+    )
+
+
+def filter_reach(rmin: float, dim: int) -> float:
+    """How many elements the density filter averages over (the integer offsets closer than
+    ``rmin``, as :func:`filter.filter_matrix` takes them); beyond a reach of 256 elements,
+    the volume of the ball."""
+    reach = math.ceil(rmin) - 1
+    if reach > 256:
+        return math.pi * rmin**2 if dim == 2 else 4.0 / 3.0 * math.pi * rmin**3
+    squares = np.arange(-reach, reach + 1, dtype=np.float64) ** 2
+    rest = rmin**2 - functools.reduce(np.add.outer, [squares] * (dim - 1))
+    return float(np.sum(2.0 * np.ceil(np.sqrt(rest[rest > 0.0])) - 1.0))
 
 
 def _grayness(xphys: NDArray[np.float64]) -> float:

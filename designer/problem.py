@@ -15,6 +15,7 @@ names the key at fault (``problem: supports[0].box.x: ...``).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -172,6 +173,33 @@ def element_mask(boxes: Sequence[Box], shape: tuple[int, ...]) -> NDArray[np.boo
     for b in boxes:
         mask[np.ix_(*b.element_ranges(shape))] = True
     return mask
+
+
+def region_cells(
+    groups: Sequence[Sequence[Box]], shape: tuple[int, ...]
+) -> tuple[list[NDArray[np.bool_]], NDArray[np.float64]]:
+    """The elements of each group of boxes (those of :func:`element_mask`) on the coarse
+    grid that the boxes' bounds cut the domain into: a mask per group and the number of
+    elements in each cell. It costs what the boxes do, not what the domain does, so that a
+    problem is validated before its size is judged."""
+    spans = [[b.element_ranges(shape) for b in group] for group in groups]
+    every = [ranges for group in spans for ranges in group]
+    cuts = [
+        np.unique([0, n, *(r[k].start for r in every), *(r[k].stop for r in every)])
+        for k, n in enumerate(shape)
+    ]
+    masks = []
+    for group in spans:
+        mask = np.zeros([len(c) - 1 for c in cuts], dtype=bool)
+        for ranges in group:
+            at = (
+                np.arange(*np.searchsorted(c, (r.start, r.stop)))
+                for c, r in zip(cuts, ranges, strict=True)
+            )
+            mask[np.ix_(*at)] = True
+        masks.append(mask)
+    sizes = [np.diff(c).astype(np.float64) for c in cuts]
+    return masks, functools.reduce(np.multiply.outer, sizes)
 
 
 @dataclass(frozen=True)
@@ -390,14 +418,16 @@ class ProblemSpec(Strict):
 
     def _volume_problems(self) -> Found:
         """The passive regions against each other and the volume limit."""
-        shape = tuple(self.shape)
-        solid = element_mask([b.build() for b in self.passive_solid], shape)
-        void = element_mask([b.build() for b in self.passive_void], shape)
+        (solid, void), cells = region_cells(
+            [[b.build() for b in self.passive_solid], [b.build() for b in self.passive_void]],
+            tuple(self.shape),
+        )
+        total = cells.sum()
         if (solid & void).any():
             return [(("passive_void",), "overlaps passive_solid")]
-        if solid.mean() >= self.volfrac:
+        if cells[solid].sum() / total >= self.volfrac:
             return [(("volfrac",), "the passive solid alone fills the volume limit")]
-        if 1.0 - void.mean() <= self.volfrac:
+        if 1.0 - cells[void].sum() / total <= self.volfrac:
             return [(("volfrac",), "the passive void leaves no room below the volume limit")]
         return []
 

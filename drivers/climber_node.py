@@ -12,9 +12,8 @@ from typing import Any
 import zenoh
 
 from trusstouch.drivers import keys
-from trusstouch.drivers.node import Executor, GripperNode, Parser
+from trusstouch.drivers.node import GripperNode, Space
 from trusstouch.drivers.protocol import (
-    CLIMBER_OPS,
     ProtocolError,
     observation_to_json,
     parse_climber_request,
@@ -46,12 +45,11 @@ class ClimberNode(Closeable):
         self.world = GraspWorld(load_gripper())
         self.climber = SimClimber(tower, self.world, self.clock, start, seed)
         lock = threading.Lock()  # one PyBullet world behind both grippers and the arm
-        routes: dict[str, tuple[str, Parser, Executor]] = {
-            keys.climber_request(robot, op): (op, parse_climber_request, self.control)
-            for op in CLIMBER_OPS
+        arm: dict[str, Space] = {
+            keys.climber_requests(robot): (parse_climber_request, self.control)
         }
         self.ends = [
-            ClimberEndNode(session, self, end, robot, routes if end == 0 else None, lock)
+            ClimberEndNode(session, self, end, robot, arm if end == 0 else None, lock)
             for end in (0, 1)
         ]
 
@@ -120,7 +118,7 @@ class ClimberEndNode(GripperNode):
         node: ClimberNode,
         end: int,
         robot: str,
-        extra: dict[str, tuple[str, Parser, Executor]] | None,
+        extra: dict[str, Space] | None,
         lock: threading.Lock,
     ) -> None:
         self.node, self.end = node, end

@@ -1,5 +1,10 @@
 """What every gripper driver node shares: the request queryables with validation and error
-replies, one request at a time, the tactile stream and the liveliness token."""
+replies, one request at a time, the tactile stream and the liveliness token.
+
+A node declares one queryable per key space (``<prefix>/**``) rather than one per
+operation, so that a query on any key below the prefix gets exactly one answer: the
+operation's, or ``unknown_op`` for a key that names none (zenoh itself answers nothing
+where no queryable matches, and the client would wait out its timeout)."""
 
 from __future__ import annotations
 
@@ -13,13 +18,22 @@ from typing import Any
 import zenoh
 
 from trusstouch.drivers import keys
-from trusstouch.drivers.protocol import OPS, ProtocolError, parse_request
+from trusstouch.drivers.protocol import ProtocolError, parse_request
 from trusstouch.drivers.session import Closeable
 
 log = logging.getLogger(__name__)
 
 Parser = Callable[[str, bytes | None], dict[str, Any]]
 Executor = Callable[[str, dict[str, Any]], dict[str, Any]]
+Space = tuple[Parser, Executor]
+"""A request key space: its parser (which knows the space's operations) and executor."""
+
+
+def operation(query: zenoh.Query, prefix: str) -> str:
+    """The operation a query on ``prefix/**`` names: the rest of its key below the prefix,
+    or the whole key for one that is not below it (the prefix itself, a wildcard selector),
+    which the parser refuses as ``unknown_op``."""
+    return str(query.key_expr).removeprefix(f"{prefix}/")
 
 
 def answer(query: zenoh.Query, carry_out: Callable[[bytes | None], dict[str, Any] | None]) -> bool:
@@ -44,7 +58,7 @@ def answer(query: zenoh.Query, carry_out: Callable[[bytes | None], dict[str, Any
 
 class GripperNode(Closeable):
     """Serve the gripper protocol for ``robot``/``gripper_id`` on ``session``; subclasses
-    say how a request is carried out. ``extra`` adds queryables (key -> parser, executor);
+    say how a request is carried out. ``extra`` adds key spaces (prefix -> parser, executor);
     nodes sharing one simulator share its ``lock``."""
 
     def __init__(
@@ -52,7 +66,7 @@ class GripperNode(Closeable):
         session: zenoh.Session,
         robot: str,
         gripper_id: str,
-        extra: dict[str, tuple[str, Parser, Executor]] | None = None,
+        extra: dict[str, Space] | None = None,
         lock: threading.Lock | None = None,
     ) -> None:
         self.session = session
@@ -62,13 +76,11 @@ class GripperNode(Closeable):
         self.refused = 0
         self.tactile = session.declare_publisher(keys.gripper_tactile(robot, gripper_id))
         self.state_stream = session.declare_publisher(keys.gripper_state(robot, gripper_id))
-        routes = {
-            keys.gripper_request(robot, gripper_id, op): (op, parse_request, self.execute)
-            for op in OPS
-        }
-        routes.update(extra or {})
+        spaces = {keys.gripper_requests(robot, gripper_id): (parse_request, self.execute)}
+        spaces.update(extra or {})
         self.queryables = [
-            session.declare_queryable(key, self._handler(*route)) for key, route in routes.items()
+            session.declare_queryable(keys.requests(prefix), self._handler(prefix, *space))
+            for prefix, space in spaces.items()
         ]
         self.token = session.liveliness().declare_token(keys.gripper_alive(robot, gripper_id))
 
@@ -83,13 +95,17 @@ class GripperNode(Closeable):
     def publish_frame(self, frame: dict[str, Any]) -> None:
         self.tactile.put(json.dumps(frame))
 
-    def _handler(self, op: str, parse: Parser, execute: Executor) -> Callable[[zenoh.Query], None]:
-        def carry_out(payload: bytes | None) -> dict[str, Any]:
-            body = parse(op, payload)
-            with self.lock:
-                return execute(op, body)
-
+    def _handler(
+        self, prefix: str, parse: Parser, execute: Executor
+    ) -> Callable[[zenoh.Query], None]:
         def handle(query: zenoh.Query) -> None:
+            op = operation(query, prefix)
+
+            def carry_out(payload: bytes | None) -> dict[str, Any]:
+                body = parse(op, payload)
+                with self.lock:
+                    return execute(op, body)
+
             if answer(query, carry_out):
                 self.served += 1
                 self.state_stream.put(json.dumps(self.state()))

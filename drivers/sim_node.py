@@ -10,9 +10,8 @@ from typing import Any
 import zenoh
 
 from trusstouch.drivers import keys
-from trusstouch.drivers.node import Executor, GripperNode, Parser
+from trusstouch.drivers.node import GripperNode, Space
 from trusstouch.drivers.protocol import (
-    WORLD_OPS,
     ProtocolError,
     observation_to_json,
     parse_world_request,
@@ -46,9 +45,7 @@ class SimNode(GripperNode):
         self.gripper = SimGripper(self.world, members, _at_once, seed=seed)
         self.initial = list(members)
         self.catalogue = load_catalogue()
-        world: dict[str, tuple[str, Parser, Executor]] = {
-            keys.sim_world(op): (op, parse_world_request, self.control) for op in WORLD_OPS
-        }
+        world: dict[str, Space] = {keys.world_requests(): (parse_world_request, self.control)}
         super().__init__(session, robot, gripper_id, world)
 
     def state(self) -> dict[str, Any]:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import json
+import math
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -35,9 +36,10 @@ from trusstouch.designer.export import (
     write_stl,
 )
 from trusstouch.designer.linsolve import SOLVER_NAMES
-from trusstouch.designer.optimise import Checkpoint, Design, optimise
+from trusstouch.designer.optimise import Checkpoint, Design, estimate_memory, optimise
 from trusstouch.designer.problem import DesignProblem, Found, ProblemError, ProblemSpec
 from trusstouch.designer.state import IterationRecord
+from trusstouch.drivers.protocol import ProtocolError, bounded_json
 from trusstouch.reports.design_report import (
     comparison_figure,
     convergence_figure,
@@ -90,6 +92,49 @@ class DesignRequest:
         return validate_data(RequestSpec, d, "request", ProblemError).request()
 
 
+GIB = 1024**3
+
+
+def gib(n: float) -> str:
+    """``n`` bytes in GiB, for a message."""
+    return f"{n / GIB:,.1f} GiB"
+
+
+class DesignTooLarge(ProblemError):
+    """A design request over the limits of the run that was to take it."""
+
+
+@dataclass(frozen=True)
+class DesignLimits:
+    """The largest design a run takes: ``max_elements`` elements, and ``max_memory_bytes``
+    of memory at its peak as :func:`estimate_memory` has it. The defaults leave two thirds
+    of a 24 GiB machine to everything else: 8 GiB is the 2D gripper case at about
+    640 x 320 elements (its filter radius grows with its height), or 800 x 400 with
+    ``rmin`` 1.5, and the 3D one at 50 x 25 x 12."""
+
+    max_elements: int = 500_000
+    max_memory_bytes: int = 8 * GIB
+
+    def check(self, request: DesignRequest) -> None:
+        """Refuse ``request`` (:class:`DesignTooLarge`, with the estimate) if it is over."""
+        shape = request.problem.shape
+        elements = math.prod(shape)
+        found = []
+        if elements > self.max_elements:
+            size = " x ".join(map(str, shape))
+            found.append(f"{size} = {elements:,} elements, over the limit of {self.max_elements:,}")
+        need = estimate_memory(request.problem)
+        if need.total > self.max_memory_bytes:
+            parts = f"assembly {gib(need.assembly)}, filter {gib(need.filter)}, "
+            parts += f"factorisation {gib(need.factorisation)}"
+            found.append(
+                f"the design needs an estimated {gib(need.total)} ({parts}), "
+                f"over the limit of {gib(self.max_memory_bytes)}"
+            )
+        if found:
+            raise DesignTooLarge([f"request: {line}" for line in found])
+
+
 def load_request(path: str | Path) -> DesignRequest:
     """The request of a JSON file; each error names the file, the line and the key."""
     try:
@@ -97,9 +142,11 @@ def load_request(path: str | Path) -> DesignRequest:
     except OSError as e:
         raise ProblemError(f"{path}: cannot read: {e.strerror}") from e
     try:
-        data = json.loads(text)
+        data = bounded_json(text, str(path))
     except json.JSONDecodeError as e:
         raise ProblemError(f"{path}:{e.lineno}: not JSON: {e.msg}") from e
+    except ProtocolError as e:  # nested too deep, an integer too large
+        raise ProblemError(e.problems) from e
     try:  # JSON is YAML, which gives the lines (JSON's own parser reads the numbers)
         lines = read_yaml(text, str(path)).lines
     except SchemaError:  # JSON that PyYAML does not read (a tab in the indent): no lines

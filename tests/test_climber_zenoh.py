@@ -89,12 +89,10 @@ def test_the_climber_node_refuses_what_it_must(node: ClimberProcess) -> None:
             replies = list(
                 session.get(keys.climber_request("sim-robot", op), payload=payload, timeout=5)
             )
-            if op == "fly":
-                assert replies == []  # no queryable answers an unknown op
-                continue
             assert replies[0].err is not None
             err = json.loads(replies[0].err.payload.to_string())
-            assert err["code"] in ("bad_payload", "bad_value")
+            assert err["code"] in ("bad_payload", "bad_value", "unknown_op")
+            assert (err["code"] == "unknown_op") == (op == "fly")
 
 
 def test_serve_climber_needs_a_tower_mission(tmp_path: Path) -> None:

@@ -1,10 +1,14 @@
 """The topology designer as a zenoh service (`trusstouch serve designer` in a subprocess,
-a client session on loopback): validated requests, progress every iteration, a queue,
-cancellation, error replies, and the record as the answer."""
+a client session on loopback): validated requests, size limits, progress every iteration,
+a queue, cancellation that stops the work, error replies, and the record as the answer;
+and the limits of `trusstouch design`."""
 
 from __future__ import annotations
 
 import json
+import multiprocessing
+import os
+import signal
 import subprocess
 import sys
 import threading
@@ -17,8 +21,13 @@ import pytest
 import zenoh
 from test_zenoh_drivers import Node, _free_port
 
+from trusstouch.designer.linsolve import cholespy
 from trusstouch.drivers import keys
+from trusstouch.drivers.designer_node import CANCEL_GRACE_S, DesignerNode
 from trusstouch.drivers.session import open_session
+from trusstouch.studies.design_run import DesignLimits
+
+LIMITS = ("--max-elements", "400000", "--max-memory-gib", "6")
 
 
 class Designer(Node):
@@ -28,7 +37,7 @@ class Designer(Node):
         super().__init__(port)
         self.cmd = [
             *(sys.executable, "-m", "trusstouch.cli.main", "serve", "designer"),
-            *("--listen", self.endpoint, "--out-dir", str(out_dir)),
+            *("--listen", self.endpoint, "--out-dir", str(out_dir), *LIMITS),
         ]
 
 
@@ -150,6 +159,26 @@ def test_requests_queue_and_a_running_design_can_be_cancelled(
         ("cancel", {"job": "nobody"}, "bad_value", "nobody"),
         ("cancel", {}, "bad_payload", "job"),
         ("status", {"x": 1}, "bad_payload", "status"),
+        (
+            "design",
+            {"id": "x", "case": "gripper", "case_options": {"nelx": 0}},
+            "bad_value",
+            "case_options.nelx: must be greater than 0, got 0",
+        ),
+        (
+            "design",
+            {"id": "x", "case": "inverter", "case_options": {"nely": -3}},
+            "bad_value",
+            "case_options.nely: must be greater than 0, got -3",
+        ),
+        ("design", "[" * 30000 + "]" * 30000, "bad_payload", "nests 30000 levels deep"),
+        (
+            "design",
+            '{"id": "x", "case": "gripper", "case_options": {"nelx": 1' + "0" * 400 + "}}",
+            "bad_payload",
+            "(401 digits) is beyond",
+        ),
+        ("fly", {}, "unknown_op", "unknown designer operation 'fly'"),
     ],
 )
 def test_bad_requests_get_error_replies(
@@ -161,6 +190,147 @@ def test_bad_requests_get_error_replies(
     assert answer["code"] == code
     assert says in answer["message"]
     assert _ask(s, "status", {})[0], "the node keeps serving"
+
+
+@pytest.mark.parametrize(
+    ("options", "says"),
+    [
+        (
+            {"nelx": 100000},
+            [
+                "request: 100000 x 60 = 6,000,000 elements, over the limit of 400,000",
+                "request: the design needs an estimated 206.9 GiB (assembly 20.1 GiB, filter "
+                "3.6 GiB, factorisation 182.9 GiB), over the limit of 6.0 GiB",
+            ],
+        ),
+        ({"nelx": 3000, "nely": 1500}, ["4,500,000 elements", "estimated 1,479.0 GiB"]),
+        ({"dim": 3, "nelx": 2000, "nely": 2000, "nelz": 2000}, ["8,000,000,000 elements"]),
+        ({"dim": 3, "nelx": 60, "nely": 30, "nelz": 15}, ["estimated 14.3 GiB"]),
+    ],
+)
+def test_a_design_over_the_limits_is_refused_at_once(
+    session: tuple[zenoh.Session, list[dict[str, Any]]],
+    options: dict[str, Any],
+    says: list[str],
+) -> None:
+    s, _ = session
+    started = time.monotonic()
+    ok, answer = _ask(s, "design", {"id": "huge", "case": "gripper", "case_options": options}, 10)
+    assert time.monotonic() - started < 5
+    assert not ok
+    assert answer["code"] == "too_large"
+    for line in says:
+        assert line in answer["message"]
+    ok, status = _ask(s, "status", {})
+    assert ok
+    assert status["running"] is None
+    assert "huge" not in status["queued"]
+
+
+def test_each_request_is_answered_once(
+    session: tuple[zenoh.Session, list[dict[str, Any]]],
+) -> None:
+    s, _ = session
+    for op, body in (("status", "{}"), ("cancel", '{"job": "nobody"}'), ("fly", "{}")):
+        replies = list(
+            s.get(
+                keys.designer_request(op),
+                payload=body,
+                timeout=10,
+                consolidation=zenoh.ConsolidationMode.NONE,
+            )
+        )
+        assert len(replies) == 1, op
+
+
+@pytest.mark.skipif(cholespy is None, reason="needs CHOLMOD (cholespy)")
+def test_cancel_stops_a_design_in_the_middle_of_its_work(
+    session: tuple[zenoh.Session, list[dict[str, Any]]],
+) -> None:
+    s, progress = session
+    # The 3D gripper on CHOLMOD, whose reference BLAS takes 15 s over one factorisation
+    # here: a design looks for a cancellation only between iterations.
+    slow = {"id": "slow", "case": "gripper", "case_options": {"dim": 3}, "solver": "cholmod"}
+    answers: dict[str, tuple[bool, Any]] = {}
+    submit = threading.Thread(target=lambda: answers.update(slow=_ask(s, "design", slow)))
+    submit.start()
+    _await(lambda: any(p["job"] == "slow" for p in progress))
+    time.sleep(2.0)  # into its setup and first factorisation
+    cancelled_at = time.monotonic()
+    assert _ask(s, "cancel", {"job": "slow"}) == (True, {"ok": True, "job": "slow"})
+    submit.join(60)
+    assert time.monotonic() - cancelled_at < CANCEL_GRACE_S + 3
+    assert answers["slow"] == (
+        False,
+        {"code": "cancelled", "message": "design 'slow' cancelled"},
+    )
+    assert not [p for p in progress if p["job"] == "slow" and p["state"] == "running"]
+    assert _ask(s, "status", {})[1]["running"] is None
+    ok, answer = _ask(s, "design", _inverter("after-slow", max_iter=3), timeout=60)
+    assert ok, answer  # the worker is free again
+
+
+def _queue_here(tmp_path: Path, then: Callable[[DesignerNode], None]) -> tuple[bool, Any]:
+    """Submit a long design to a node in this process and, once it runs, ``then``; the
+    design's answer."""
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    with open_session("peer", listen=[endpoint]) as s, DesignerNode(s, tmp_path) as node:
+        running = threading.Event()
+
+        def on_progress(sample: zenoh.Sample) -> None:
+            if json.loads(sample.payload.to_string())["state"] == "running":
+                running.set()
+
+        sub = s.declare_subscriber(keys.designer_progress("long"), on_progress)
+        answers: dict[str, tuple[bool, Any]] = {}
+        long = {"id": "long", "case": "gripper", "case_options": {"max_iter": 400, "tol": 0.0}}
+        submit = threading.Thread(target=lambda: answers.update(long=_ask(s, "design", long)))
+        submit.start()
+        assert running.wait(30)
+        then(node)
+        submit.join(60)
+        sub.undeclare()
+    return answers["long"]
+
+
+def test_a_design_that_passes_the_memory_limit_is_ended(tmp_path: Path) -> None:
+    def lower_the_limit(node: DesignerNode) -> None:
+        # Taken under the default limits; now the service allows less than any design takes.
+        node.limits = DesignLimits(max_memory_bytes=64 * 1024**2)
+
+    ok, answer = _queue_here(tmp_path, lower_the_limit)
+    assert not ok
+    assert answer["code"] == "too_large"
+    assert answer["message"].startswith("design 'long' was ended: its memory reached ")
+    assert answer["message"].endswith(" GiB, over the limit of 0.1 GiB")
+
+
+def test_a_design_whose_process_dies_is_answered(tmp_path: Path) -> None:
+    def kill_it(node: DesignerNode) -> None:  # as the OOM killer would
+        (design,) = [p for p in multiprocessing.active_children() if p.name == "design long"]
+        os.kill(design.pid, signal.SIGKILL)  # type: ignore[arg-type]
+
+    ok, answer = _queue_here(tmp_path, kill_it)
+    assert (ok, answer["code"]) == (False, "internal")
+    assert answer["message"] == "the design's process ended without a result (killed by SIGKILL)"
+
+
+def test_trusstouch_design_refuses_a_size_over_its_limits(tmp_path: Path) -> None:
+    cmd = [sys.executable, "-m", "trusstouch.cli.main", "design", "--out", str(tmp_path)]
+    limits = ["--max-elements", "1000", "--max-memory-gib", "0.3"]
+    out = subprocess.run([*cmd, *limits], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2
+    assert "request: 120 x 60 = 7,200 elements, over the limit of 1,000" in out.stderr
+    assert "over the limit of 0.3 GiB" in out.stderr
+    assert not (tmp_path / "gripper-2d").exists()
+
+
+def test_the_protocol_page_states_the_default_limits() -> None:
+    doc = " ".join((Path(__file__).parents[1] / "docs" / "protocol.md").read_text().split())
+    d = DesignLimits()
+    assert f"more than `--max-elements` elements (default {d.max_elements:,})" in doc
+    assert f"over `--max-memory-gib` (default {d.max_memory_bytes / 1024**3:g} GiB)" in doc
+    assert f"ended {CANCEL_GRACE_S:g} s after the cancel" in doc
 
 
 def test_serve_designer_needs_its_out_dir() -> None:

@@ -1,15 +1,37 @@
-"""Design requests: validation with errors naming the field, dict round trip, the cases."""
+"""Design requests: validation with errors naming the field, dict round trip, the cases,
+their estimated memory and the limits a run puts on it."""
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import subprocess
+import sys
+import tracemalloc
+from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from trusstouch.designer.cases import force_inverter, gripper_finger
-from trusstouch.designer.problem import Box, DesignProblem, ProblemError, StiffRegion
+from trusstouch.designer.filter import filter_matrix
+from trusstouch.designer.optimise import estimate_memory, filter_reach
+from trusstouch.designer.problem import (
+    Box,
+    DesignProblem,
+    ProblemError,
+    StiffRegion,
+    element_mask,
+    region_cells,
+)
+from trusstouch.studies.design_run import (
+    GIB,
+    DesignLimits,
+    DesignRequest,
+    DesignTooLarge,
+    load_request,
+)
 
 
 def _inverter_dict() -> dict[str, Any]:
@@ -147,3 +169,106 @@ def test_box_selection_convention() -> None:
     assert corner.element_ranges(shape) == (range(0, 2), range(0, 1))
     assert corner.node_ranges(shape) == (range(0, 3), range(0, 2))
     assert Box(x=(10, 10)).node_ranges(shape) == (range(10, 11), range(0, 5))
+
+
+def test_a_case_refuses_a_size_of_zero_or_less() -> None:
+    # 0 used to stand for the default size: nelx = 0 designed 120 x 60.
+    for size in ({"nelx": 0}, {"nely": 0}, {"nelx": -5}, {"nelz": 0, "dim": 3}):
+        with pytest.raises(ProblemError, match=r"shape\[\d\]: must be greater than or equal to 1"):
+            gripper_finger(**size)  # type: ignore[arg-type]
+    with pytest.raises(ProblemError, match=r"shape\[1\]"):
+        force_inverter(60, 0)
+
+
+def test_region_cells_select_what_element_mask_does() -> None:
+    rng = np.random.default_rng(3)
+    for shape in [(12, 7), (9, 5, 4)]:
+        groups = [
+            [
+                Box(*(tuple(sorted(rng.uniform(0, n, 2))) for n in shape))  # type: ignore[arg-type]
+                for _ in range(rng.integers(0, 4))
+            ]
+            for _ in range(2)
+        ]
+        masks, cells = region_cells(groups, shape)
+        assert cells.sum() == np.prod(shape)
+        full = [element_mask(g, shape) for g in groups]
+        for mask, exact in zip(masks, full, strict=True):
+            assert cells[mask].sum() == exact.sum()
+        assert cells[masks[0] & masks[1]].sum() == (full[0] & full[1]).sum()
+
+
+def test_a_problem_is_validated_at_the_cost_of_its_boxes_not_its_domain() -> None:
+    d = force_inverter(20000, 20000).to_dict()  # 4e8 elements
+    d["passive_solid"] = [{"x": [0, 10], "y": [0, 10]}]
+    d["passive_void"] = [{"x": [100, 200]}]
+    tracemalloc.start()
+    try:
+        DesignProblem.from_dict(d)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 1024**2  # the element masks took 400 MB each
+
+
+def test_the_estimate_counts_the_filter_as_it_is_built() -> None:
+    for rmin, dim in [(1.0, 2), (1.2, 3), (1.5, 2), (2.0, 3), (3.0, 2), (6.0, 2), (2.5, 3)]:
+        shape = (15,) * dim
+        rows = filter_matrix(shape, rmin, np.ones(15**dim)).getnnz(axis=1)
+        assert rows.max() == filter_reach(rmin, dim)  # an element far from the edges
+    assert filter_reach(1000.0, 2) == pytest.approx(np.pi * 1000.0**2)
+
+
+@pytest.mark.slow
+def test_the_estimate_is_above_the_peak_of_a_real_run(tmp_path: Path) -> None:
+    request = {"id": "peak", "case": "gripper", "case_options": {"nelx": 240, "nely": 120}}
+    run = (
+        "import resource, sys; from pathlib import Path;"
+        "from trusstouch.studies.design_run import DesignRequest, run_design;"
+        f"r = {request!r}; r['case_options']['max_iter'] = 2;"
+        "run_design(DesignRequest.from_dict(r), Path(sys.argv[1]));"
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", run, str(tmp_path)], capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, out.stderr
+    peak = int(out.stdout.split()[-1])
+    estimate = estimate_memory(DesignRequest.from_dict(request).problem).total
+    assert peak < estimate < 2 * peak
+
+
+def test_limits_refuse_with_the_estimate_and_the_limit() -> None:
+    request = DesignRequest.from_dict({"id": "x", "case": "gripper"})
+    DesignLimits().check(request)  # the default design is well within the defaults
+    with pytest.raises(DesignTooLarge) as refused:
+        DesignLimits(max_elements=7199, max_memory_bytes=GIB // 4).check(request)
+    assert refused.value.problems == [
+        "request: 120 x 60 = 7,200 elements, over the limit of 7,199",
+        "request: the design needs an estimated 0.4 GiB (assembly 0.0 GiB, filter 0.0 GiB, "
+        "factorisation 0.1 GiB), over the limit of 0.2 GiB",
+    ]
+
+
+@pytest.mark.parametrize(
+    ("text", "says"),
+    [
+        (
+            '{"id": "x", "case": "gripper", "case_options": ' + "[" * 5000 + "]" * 5000 + "}",
+            "nests 5001 levels deep",
+        ),
+        (
+            '{"id": "x", "case": "gripper", "case_options": {"nelx": ' + "9" * 400 + "}}",
+            "(400 digits) is beyond",
+        ),
+    ],
+)
+def test_a_request_file_too_deep_or_with_a_huge_number_is_refused(
+    tmp_path: Path, text: str, says: str
+) -> None:
+    path = tmp_path / "request.json"
+    path.write_text(text)
+    with pytest.raises(ProblemError) as refused:
+        load_request(path)
+    assert str(refused.value).startswith(f"{path}")
+    assert says in str(refused.value)

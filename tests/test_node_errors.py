@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import json
 import logging
+from pathlib import Path
 from typing import Any
 
 import pytest
+import zenoh
 from test_zenoh_drivers import _free_port
 
 from trusstouch.drivers.node import answer
@@ -61,3 +63,36 @@ def test_a_request_with_several_problems_is_refused_on_one_line() -> None:
         "message": "rotate request: shift_deg: must be a finite number, got nan; "
         "rotate request: speed: unknown key; expected one of ['shift_deg']",
     }
+
+
+def test_the_climbing_robot_answers_every_request_key_once() -> None:
+    from trusstouch.bt.missions import load_mission
+    from trusstouch.drivers import keys
+    from trusstouch.drivers.climber_node import ClimberNode
+    from trusstouch.sim.truss import load_tower
+    from trusstouch.skills.catalogue import load_catalogue
+
+    mission = load_mission(Path(__file__).parent / "data" / "small_tower_mission.yaml")
+    assert mission.start is not None
+    tower = load_tower(load_catalogue(), mission.tower_path())
+    start = (mission.start.member, mission.start.at, mission.start.angle_deg)
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    with open_session("peer", listen=[endpoint]) as s, ClimberNode(s, tower, start):
+
+        def replies(key: str) -> list[Any]:
+            return list(s.get(key, timeout=5, consolidation=zenoh.ConsolidationMode.NONE))
+
+        arm = keys.climber_request("sim-robot", "state")
+        for key in (
+            keys.climber_request("sim-robot", "fly"),
+            arm.rsplit("/", 1)[0],  # the prefix itself
+            keys.gripper_request("sim-robot", "end1", "fly"),
+        ):
+            (reply,) = replies(key)
+            assert reply.err is not None, key
+            err = json.loads(reply.err.payload.to_string())
+            assert err["code"] == "unknown_op", key
+            assert "unknown" in err["message"]
+        for key in (arm, keys.gripper_request("sim-robot", "end0", "status")):
+            (reply,) = replies(key)
+            assert reply.ok is not None, key

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import py_trees
 import pytest
+import zenoh
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from py_trees.common import Status
@@ -24,8 +25,11 @@ from trusstouch.bt.recognise_beam import create_recognise_beam_subtree
 from trusstouch.drivers import keys
 from trusstouch.drivers.gripper_client import ZenohGripper
 from trusstouch.drivers.protocol import (
+    MAX_DEPTH,
+    MAX_INTEGER,
     OPS,
     ProtocolError,
+    json_object,
     observation_from_json,
     parse_climber_request,
     parse_designer_request,
@@ -209,6 +213,94 @@ def test_random_payloads_get_an_answer_and_the_node_keeps_serving(
             and json.loads(replies[0].ok.payload.to_string())["state"]["holding"]
         ):
             s.get(keys.gripper_request("sim-robot", "g0", "release"), timeout=3.0).recv()
+
+
+def _every_reply(s: zenoh.Session, key: str, payload: bytes = b"") -> list[zenoh.Reply]:
+    """All replies to a query, none merged (zenoh consolidates replies on one key)."""
+    return list(
+        s.get(key, payload=payload, timeout=3.0, consolidation=zenoh.ConsolidationMode.NONE)
+    )
+
+
+def _error(reply: zenoh.Reply) -> dict[str, str]:
+    assert reply.err is not None, "an error reply"
+    return json.loads(reply.err.payload.to_string())  # type: ignore[no-any-return]
+
+
+def test_every_key_below_a_request_prefix_is_answered_once(node: Node) -> None:
+    requests = f"{keys.gripper('sim-robot', 'g0')}/request"
+    status = keys.gripper_request("sim-robot", "g0", "status")
+    with open_session("client", connect=[node.endpoint]) as s:
+        for key in (
+            f"{requests}/fly",
+            requests,
+            f"{requests}/grasp/now",
+            f"{requests}/*",  # a wildcard runs no operation (it used to run them all)
+            keys.sim_world("fly"),
+        ):
+            replies = _every_reply(s, key)
+            assert len(replies) == 1, key
+            err = _error(replies[0])
+            assert err["code"] == "unknown_op", key
+            assert "operation" in err["message"]
+            assert (
+                "known: ['grasp', 'release', 'rotate', 'status', 'calibrate']" in err["message"]
+                or "known: ['load', 'set_aoa', 'reset']" in err["message"]
+            )
+        for key in (status, keys.sim_world("reset")):
+            replies = _every_reply(s, key)
+            assert len(replies) == 1, key
+            assert replies[0].ok is not None
+        state = json.loads(_every_reply(s, status)[0].ok.payload.to_string())  # type: ignore[union-attr]
+        assert state["state"]["holding"] is False  # the wildcard query did not grasp
+
+
+@pytest.mark.parametrize(
+    ("payload", "says"),
+    [
+        (b"[" * 30000 + b"]" * 30000, "payload nests 30000 levels deep; at most 64 are taken"),
+        (b'{"shift_deg": ' + b"[" * 64 + b"]" * 64 + b"}", "payload nests 65 levels deep"),
+        (
+            b'{"shift_deg": ' + b"9" * 400 + b"}",
+            "payload: integer 99999999999999999999... (400 digits) is beyond "
+            "±9007199254740991 (2**53 - 1)",
+        ),
+        (b'{"shift_deg": -' + b"1" * 5000 + b"}", "(5001 digits)"),
+        (b'{"shift_deg": 9007199254740992}', "integer 9007199254740992 is beyond"),
+    ],
+)
+def test_deep_nesting_and_huge_integers_are_bad_payloads(payload: bytes, says: str) -> None:
+    with pytest.raises(ProtocolError) as refused:
+        parse_request("rotate", payload)
+    assert refused.value.code == "bad_payload"
+    assert says in str(refused.value)
+
+
+def test_json_within_the_bounds_is_read() -> None:
+    nested = json.loads("[" * 63 + "]" * 63)
+    assert json_object(b'{"a": ' + b"[" * 63 + b"]" * 63 + b"}") == {"a": nested}
+    # Brackets in strings are not nesting, and an escaped quote does not end a string.
+    assert json_object(b'{"s": "' + b"[{" * 100 + b'\\"]"}') == {"s": "[{" * 100 + '"]'}
+    assert json_object(b'{"n": -9007199254740991, "m": 1e400}') == {
+        "n": -(2**53 - 1),
+        "m": float("inf"),  # a float is read as such (the models refuse infinities)
+    }
+
+
+def test_the_protocol_page_states_the_payload_bounds() -> None:
+    doc = " ".join((Path(__file__).parents[1] / "docs" / "protocol.md").read_text().split())
+    assert f"nested deeper than {MAX_DEPTH} levels" in doc
+    assert MAX_INTEGER == 2**53 - 1
+    assert "an integer beyond ±(2^53 - 1)" in doc
+
+
+def test_a_deep_or_huge_payload_gets_bad_payload_over_zenoh(node: Node) -> None:
+    rotate = keys.gripper_request("sim-robot", "g0", "rotate")
+    with open_session("client", connect=[node.endpoint]) as s:
+        for payload in (b"[" * 30000 + b"]" * 30000, b'{"shift_deg": ' + b"9" * 400 + b"}"):
+            (reply,) = _every_reply(s, rotate, payload)
+            assert _error(reply)["code"] == "bad_payload"
+        assert _every_reply(s, keys.gripper_request("sim-robot", "g0", "status"))[0].ok
 
 
 def test_oversized_payload_is_refused() -> None:
