@@ -21,7 +21,10 @@ its name in CamelCase, its parameters input ports and its remapped results outpu
 the ``Trusstouch`` element (BT.CPP skips elements it does not know). On import, a
 ``SubTree`` (without remapping) is inlined; a node with no equivalent here is refused by
 name. The document read from XML is the same as the YAML file's, with the line of every
-element, so both are validated by one model with the same ``FILE:LINE: key: message``.
+element, so both are validated by one model with the same ``FILE:LINE: key: message``, and
+bounded the same way: the file's size, the document's nesting and its node count once
+SubTrees are inlined (a SubTree used ten times in a tree used ten times ... is XML's
+"billion laughs"); lxml's parser resolves no entity and keeps libxml2's own limits.
 """
 
 from __future__ import annotations
@@ -37,7 +40,16 @@ from lxml import etree
 
 from trusstouch.bt.behaviours import RESULTS
 from trusstouch.bt.params import params_model
-from trusstouch.skills.schema import Document, Loc, SchemaError, dotted
+from trusstouch.skills.schema import (
+    MAX_NESTING,
+    MAX_NODES,
+    Document,
+    Loc,
+    SchemaError,
+    check_size,
+    dotted,
+    read_source,
+)
 
 SCHEMA = "trusstouch-mission/1"
 CONTROLS: dict[tuple[str, bool], str] = {
@@ -52,6 +64,9 @@ OUT = "out_"
 MAX_DEPTH = 32
 """How deep SubTrees may nest (deeper is taken for a SubTree that includes itself)."""
 PORT_TYPES = {float: "double", int: "int", bool: "bool", str: "std::string"}
+SCALARS = {f"tag:yaml.org,2002:{t}" for t in ("bool", "int", "float")}
+"""The YAML tags an attribute's text is read as."""
+_RESOLVER = yaml.resolver.Resolver()
 BOUNDS = {"ge": ">=", "gt": ">", "le": "<=", "lt": "<", "min_length": "length >="}
 """How a parameter's constraints read in a port's description."""
 
@@ -182,8 +197,16 @@ def _elements(parent: etree._Element) -> list[etree._Element]:
 class _Reader:
     """Builds the mission document of a BT.CPP XML file, with the line of every key."""
 
-    def __init__(self, source: str, skills: Mapping[str, Callable[..., Any]]) -> None:
+    def __init__(
+        self,
+        source: str,
+        skills: Mapping[str, Callable[..., Any]],
+        error: Callable[[list[str]], Exception],
+    ) -> None:
         self.source = source
+        self.error = error
+        self.nodes = 0
+        """Tree nodes built so far, SubTrees inlined."""
         self.skills = {node_id(s): s for s in skills}
         self.factories = skills
         self.lines: dict[Loc, int] = {}
@@ -198,13 +221,23 @@ class _Reader:
 
     @staticmethod
     def value(text: str, annotation: Any) -> Any:
-        """An attribute's value as the YAML file would give it; text where a name is meant."""
+        """An attribute's value as the YAML file would give it: a number or a boolean where
+        YAML's resolver reads one (so nothing else is parsed), otherwise, and where a name
+        is meant, the text."""
         if _plain(annotation) is str:
             return text
-        value = yaml.safe_load(text) if text.strip() else text
-        return value if isinstance(value, bool | int | float) else text
+        tag = _RESOLVER.resolve(yaml.ScalarNode, text.strip(), (True, False))  # type: ignore[no-untyped-call]
+        return yaml.safe_load(text) if tag in SCALARS else text
 
     def node(self, element: etree._Element, loc: Loc, depth: int) -> dict[str, Any] | None:
+        self.nodes += 1
+        if len(loc) > MAX_NESTING or self.nodes > MAX_NODES:
+            why = (
+                f"the tree is nested more than {MAX_NESTING} deep"
+                if len(loc) > MAX_NESTING
+                else f"more than {MAX_NODES} nodes once SubTrees are inlined"
+            )
+            raise self.error([f"{self.source}:{_line(element)}: {why}"])
         self.mark(loc, element)
         tag, attrib = str(element.tag), _attrib(element)
         if tag == "SubTree":
@@ -321,6 +354,7 @@ def read_mission_xml(
     error: Callable[[list[str]], Exception] = SchemaError,
 ) -> Document:
     """The mission document of a BT.CPP v4 XML text, with the line of every key."""
+    check_size(text, source, error)
     parser = etree.XMLParser(resolve_entities=False, no_network=True, remove_comments=True)
     try:
         root = etree.fromstring(text.encode(), parser)
@@ -331,7 +365,7 @@ def read_mission_xml(
         raise error([f"{where}: not BT.CPP XML: the document element is <{root.tag}>, not <root>"])
     if root.get("BTCPP_format") != "4":
         raise error([f'{where}: BTCPP_format must be "4", got {root.get("BTCPP_format")!r}'])
-    reader = _Reader(source, skills)
+    reader = _Reader(source, skills, error)
     reader.lines[()] = _line(root)
     reader.trees = {str(t.get("ID", "")): t for t in root.iterchildren("BehaviorTree")}
     main = root.get("main_tree_to_execute") or (
@@ -361,9 +395,6 @@ def load_mission_xml(
     skills: Mapping[str, Callable[..., Any]],
     error: Callable[[list[str]], Exception] = SchemaError,
 ) -> Document:
-    """The mission document of a BT.CPP XML file; an unreadable file raises ``error``."""
-    try:
-        text = Path(path).read_text()
-    except OSError as e:
-        raise error([f"{path}: cannot read: {e.strerror}"]) from e
-    return read_mission_xml(text, str(path), skills, error)
+    """The mission document of a BT.CPP XML file; a file that cannot be read raises
+    ``error`` naming it."""
+    return read_mission_xml(read_source(path, error), str(path), skills, error)

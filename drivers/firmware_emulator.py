@@ -24,7 +24,9 @@ from trusstouch.skills.catalogue import Member
 
 class FirmwareEmulator:
     """Owns a pty; the bridge opens ``port_name``. Faults: ``corrupt_next`` garbles the next
-    frame's checksum, ``silent`` stops answering (a dead microcontroller)."""
+    frame's checksum, ``silent`` stops answering (a dead microcontroller), and
+    ``override["F"]`` (or ``"K"``, ``"E"``) is a body sent, with its checksum, instead of the
+    next line of that kind (a broken firmware's frame or answer)."""
 
     def __init__(self, member: Member, aoa_deg: float, seed: int = 0) -> None:
         self.member, self.aoa_deg, self.seed = member, aoa_deg, seed
@@ -37,12 +39,13 @@ class FirmwareEmulator:
         self.grasps = 0
         self.corrupt_next = False
         self.silent = False
+        self.override: dict[str, str] = {}
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._serve, daemon=True)
         self._thread.start()
 
     def _send(self, body: str) -> None:
-        line = encode(body)
+        line = encode(self.override.pop(body[0], body))
         if self.corrupt_next and body.startswith("F"):
             self.corrupt_next = False
             line = line.replace(b"*", b"*Z", 1)[:-3] + b"\n"

@@ -12,7 +12,6 @@ them on one line. A malformed request gets an error reply and never stops the no
 from __future__ import annotations
 
 import json
-import re
 from collections.abc import Mapping
 from functools import partial
 from typing import Annotated, Any, Literal
@@ -30,18 +29,18 @@ from pydantic import (
     model_validator,
 )
 
-from trusstouch.skills.schema import Document, SchemaError, Strict, problems, validate_data
+from trusstouch.skills.schema import (
+    Document,
+    SchemaError,
+    Strict,
+    bounded_json,
+    problems,
+    validate_data,
+)
 from trusstouch.skills.tactile import Observation
 
 MAX_PAYLOAD_BYTES = 64 * 1024
-MAX_DEPTH = 64
-"""The deepest nesting of arrays and objects a payload may have (a request needs 7)."""
-MAX_INTEGER = 2**53 - 1
-"""The largest integer a payload may hold: the range a JSON number keeps exactly (I-JSON,
-RFC 7493, section 2.2)."""
 MAX_SHIFT_DEG = 360.0
-_STRING = re.compile(r'"[^"\\]*(?:\\.[^"\\]*)*"')
-_NOT_BRACKET = re.compile(r"[^\[\]{}]")
 
 
 class ProtocolError(SchemaError):
@@ -232,39 +231,11 @@ def json_object(payload: bytes | None) -> dict[str, Any]:
         body = bounded_json(raw.decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as e:
         raise ProtocolError("bad_payload", f"payload is not JSON: {e}") from None
+    except SchemaError as e:  # nested too deep, an integer too large
+        raise ProtocolError("bad_payload", e.problems) from None
     if not isinstance(body, dict):
         raise ProtocolError("bad_payload", "payload must be a JSON object")
     return body
-
-
-def bounded_json(text: str, what: str = "payload") -> Any:
-    """The JSON ``text`` (``what``: a payload, a file); one nested deeper than
-    ``MAX_DEPTH`` or with an integer beyond ``MAX_INTEGER`` is refused (``bad_payload``)
-    before the parser recurses into it or converts the digits. JSON that does not parse
-    raises :class:`json.JSONDecodeError`."""
-    if (depth := _depth(text)) > MAX_DEPTH:
-        raise ProtocolError(
-            "bad_payload", f"{what} nests {depth} levels deep; at most {MAX_DEPTH} are taken"
-        )
-
-    def integer(digits: str) -> int:
-        value = int(digits) if len(digits) <= 17 else None  # 2**53 has 16 digits
-        if value is None or abs(value) > MAX_INTEGER:
-            shown = digits if len(digits) <= 24 else f"{digits[:20]}... ({len(digits)} digits)"
-            raise ProtocolError(
-                "bad_payload", f"{what}: integer {shown} is beyond ±{MAX_INTEGER} (2**53 - 1)"
-            )
-        return value
-
-    return json.loads(text, parse_int=integer)
-
-
-def _depth(text: str) -> int:
-    """How deep arrays and objects nest in JSON ``text``: its brackets outside strings, as
-    a running count (exact for JSON; a text that is not JSON fails to parse anyway)."""
-    brackets = np.frombuffer(_NOT_BRACKET.sub("", _STRING.sub("", text)).encode(), np.uint8)
-    opens = (brackets == ord("[")) | (brackets == ord("{"))
-    return int(np.cumsum(np.where(opens, 1, -1)).max(initial=0))
 
 
 class ClimberStateReply(Strict):

@@ -16,6 +16,8 @@ from trusstouch.drivers.serial_protocol import (
     SerialLink,
     SerialTimeout,
 )
+from trusstouch.sim.gripper_description import GripperDescription, load_gripper
+from trusstouch.skills.tactile import SensorLayout
 
 COMMANDS = {"grasp": "G", "release": "R", "status": "S", "calibrate": "C"}
 
@@ -28,12 +30,17 @@ class SerialBridgeNode(GripperNode):
         robot: str = "robot",
         gripper_id: str = "g0",
         baud: int = 115200,
+        gripper: GripperDescription | None = None,
     ) -> None:
+        """Bridge ``port`` to the gripper ``gripper`` (default: gripper #6), whose pads and
+        stroke every frame is checked against."""
+        gripper = load_gripper() if gripper is None else gripper
         try:
             self.serial = serial.Serial(port, baud, timeout=0.05)
         except serial.SerialException as e:
             raise ConnectionError(f"cannot open serial port {port}: {e}") from e
-        self.link = SerialLink(self.serial)
+        layout = SensorLayout(fsr_names=gripper.pad_names)
+        self.link = SerialLink(self.serial, layout, gripper.actuator.stroke)
         self.holding = False
         super().__init__(session, robot, gripper_id)
 

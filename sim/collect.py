@@ -3,11 +3,14 @@
 Pairs are independent simulations, run on dask.distributed (a local cluster by default, or
 an existing scheduler). Each finished pair is saved at once, atomically, in ``<out>.parts/``;
 an interrupted run, rerun with the same settings, resumes from there with no duplicate and no
-lost grasp, and the final dataset is assembled atomically when every pair is in.
+lost grasp, and the final dataset is assembled atomically when every pair is in. A part file
+that does not hold its pair's rows (truncated, corrupt, other columns) is logged and its pair
+collected again.
 """
 
 from __future__ import annotations
 
+import logging
 import shutil
 import time
 import zlib
@@ -28,7 +31,9 @@ from trusstouch.skills.catalogue import Catalogue, Member, TargetSet
 from trusstouch.skills.dataset import (
     DatasetError,
     DatasetMeta,
+    column_problems,
     read_meta,
+    schema,
     table_from_observations,
     write_table,
 )
@@ -37,6 +42,7 @@ from trusstouch.skills.files import atomic_path, write_text_atomic
 from trusstouch.skills.tactile import SensorLayout
 
 MANIFEST = "manifest.json"
+log = logging.getLogger(__name__)
 
 
 def layout_of(gripper: GripperDescription) -> SensorLayout:
@@ -109,6 +115,29 @@ def _part_name(member_id: str, aoa_deg: float) -> str:
     return f"{safe}__{aoa_deg:+07.2f}.parquet"
 
 
+def _part_problem(
+    path: Path, want: pa.Schema, member_id: str, aoa_deg: float, grasps: int
+) -> str | None:
+    """Why the part file of a pair cannot be used (unreadable, other columns, not the pair's
+    ``grasps`` rows), or None when it can."""
+    try:
+        table = pq.read_table(path)
+    except (OSError, pa.ArrowException) as e:
+        return f"unreadable ({e})"
+    problems = column_problems(table.schema, want)
+    if problems:
+        return "; ".join(problems)
+    if table.num_rows != grasps:
+        return f"{table.num_rows} rows, expected {grasps}"
+    expected = {
+        "member": [member_id] * grasps,
+        "aoa_deg": [float(np.float32(aoa_deg))] * grasps,
+        "grasp": list(range(grasps)),
+    }
+    wrong = [name for name, values in expected.items() if table[name].to_pylist() != values]
+    return f"{', '.join(wrong)} not the pair's" if wrong else None
+
+
 def collect(
     catalogue: Catalogue,
     target: TargetSet,
@@ -149,7 +178,15 @@ def collect(
     else:
         parts.mkdir(parents=True, exist_ok=True)
         write_text_atomic(manifest, meta.to_json())
-    todo = [(m, a) for m, a in pairs if not (parts / _part_name(m.id, a)).exists()]
+    want = schema(meta.layout, settings.record_series)
+    todo = []
+    for m, a in pairs:
+        path = parts / _part_name(m.id, a)
+        if not path.exists():
+            todo.append((m, a))
+        elif (why := _part_problem(path, want, m.id, a, grasps_per_aoa)) is not None:
+            log.warning("%s: %s; collecting the pair (%s, %g deg) again", path, why, m.id, a)
+            todo.append((m, a))
     resumed = len(pairs) - len(todo)
     bar = tqdm(
         total=len(pairs) * grasps_per_aoa,

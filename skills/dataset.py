@@ -1,7 +1,9 @@
 """Tactile datasets: Parquet tables, one row a grasp, with the metadata that makes them
 reproducible and comparable (catalogue, gripper, sensor layout, noise settings, seed).
 
-The loader validates schema, layout and values and names what is wrong; writes are atomic.
+The loader validates the metadata (every key, as written by the collection), the columns
+(exactly the sensor layout's, in order), the rows (at least one, each grasp once) and the
+values, and names what is wrong; writes are atomic.
 """
 
 from __future__ import annotations
@@ -10,24 +12,79 @@ import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal, get_args
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 from numpy.typing import NDArray
+from pydantic import AfterValidator, Field, StrictInt
 
 from trusstouch.skills.errors import InputError
 from trusstouch.skills.files import atomic_path
+from trusstouch.skills.schema import Strict, validate_data
 from trusstouch.skills.tactile import Observation, SensorLayout
 
-FORMAT = "trusstouch-dataset/1"
+Format = Literal["trusstouch-dataset/1"]
+FORMAT: str = get_args(Format)[0]
 META_KEY = b"trusstouch"
 LABEL_SEPARATOR = "@"
 
 
 class DatasetError(InputError):
     """A dataset file is missing, unreadable, or fails validation; the message says where."""
+
+
+def _unique(names: list[str]) -> list[str]:
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise ValueError(f"{repeated} repeated")
+    return names
+
+
+def _sha256(text: str) -> str:
+    if len(text) != 64 or text.strip("0123456789abcdef"):
+        raise ValueError(f"must be a SHA-256 hash (64 hex digits), got {text!r}")
+    return text
+
+
+def _recorded(settings: dict[str, Any]) -> dict[str, Any]:
+    if not settings:
+        raise ValueError("must record the simulator's settings, got {}")
+    return settings
+
+
+Name = Annotated[str, Field(strict=True, min_length=1)]
+
+
+class _Stamp(Strict):
+    """The catalogue or gripper a dataset was made with: its id and its file's hash."""
+
+    id: Name
+    sha256: Annotated[str, Field(strict=True), AfterValidator(_sha256)]
+
+
+class _Layout(Strict):
+    fsr_names: Annotated[list[Name], Field(min_length=1), AfterValidator(_unique)]
+    encoder_names: Annotated[list[Name], AfterValidator(_unique)]
+    adc_max: Annotated[StrictInt, Field(ge=1)]
+
+
+class _MetaFile(Strict):
+    """The ``trusstouch`` metadata as :meth:`DatasetMeta.to_json` writes it: every key is
+    required, so metadata stripped of any is refused rather than half-trusted."""
+
+    format: Format
+    layout: _Layout
+    target_set: Name
+    members: Annotated[list[Name], Field(min_length=1), AfterValidator(_unique)]
+    aoa_step_deg: Annotated[float, Field(gt=0, le=360)]
+    grasps_per_aoa: Annotated[StrictInt, Field(ge=1)]
+    seed: Annotated[StrictInt, Field(ge=0)]
+    catalogue: _Stamp
+    gripper: _Stamp
+    settings: Annotated[dict[str, Any], AfterValidator(_recorded)]
+    versions: dict[str, str] = Field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -63,28 +120,30 @@ class DatasetMeta:
 
     @classmethod
     def from_json(cls, text: str, source: str) -> DatasetMeta:
+        """The metadata of ``source``; :class:`DatasetError` names every key that is
+        missing, unknown or out of bounds."""
         try:
             d = json.loads(text)
-            if d.get("format") != FORMAT:
-                raise DatasetError(
-                    f"{source}: metadata format {d.get('format')!r}, expected {FORMAT}"
-                )
-            return cls(
-                layout=SensorLayout.from_dict(d["layout"]),
-                target_set=str(d["target_set"]),
-                members=tuple(d["members"]),
-                aoa_step_deg=float(d["aoa_step_deg"]),
-                grasps_per_aoa=int(d["grasps_per_aoa"]),
-                seed=int(d["seed"]),
-                catalogue=dict(d["catalogue"]),
-                gripper=dict(d["gripper"]),
-                settings=dict(d["settings"]),
-                versions=dict(d.get("versions", {})),
-            )
-        except (KeyError, TypeError, ValueError, json.JSONDecodeError) as e:
-            if isinstance(e, DatasetError):
-                raise
-            raise DatasetError(f"{source}: malformed trusstouch metadata ({e!r})") from e
+        except json.JSONDecodeError as e:
+            raise DatasetError(f"{source}: malformed trusstouch metadata (not JSON: {e})") from e
+        spec = validate_data(
+            _MetaFile, d, f"{source}: trusstouch metadata", lambda p: DatasetError("; ".join(p))
+        )
+        layout = spec.layout
+        return cls(
+            layout=SensorLayout(
+                tuple(layout.fsr_names), tuple(layout.encoder_names), layout.adc_max
+            ),
+            target_set=spec.target_set,
+            members=tuple(spec.members),
+            aoa_step_deg=spec.aoa_step_deg,
+            grasps_per_aoa=spec.grasps_per_aoa,
+            seed=spec.seed,
+            catalogue=spec.catalogue.model_dump(),
+            gripper=spec.gripper.model_dump(),
+            settings=spec.settings,
+            versions=spec.versions,
+        )
 
     def same_source(self, other: DatasetMeta) -> bool:
         """Whether two datasets come from the same catalogue, gripper, settings and seed."""
@@ -221,6 +280,34 @@ def read_meta(path: str | Path) -> DatasetMeta:
     return DatasetMeta.from_json(md[META_KEY].decode(), source)
 
 
+def column_problems(given: pa.Schema, want: pa.Schema) -> list[str]:
+    """How a table's columns differ from ``want``: the columns must be exactly the sensor
+    layout's, of their types and in their order (a model's inputs are in that order)."""
+    names, expected = given.names, want.names
+    problems = [
+        f"column {n!r} appears {names.count(n)} times"
+        for n in sorted(set(names))
+        if names.count(n) > 1
+    ]
+    problems += [f"missing column {n!r}" for n in expected if n not in names]
+    problems += [
+        f"unknown column {n!r} (not of the sensor layout)" for n in names if n not in expected
+    ]
+    if problems:
+        return problems
+    problems = [
+        f"column {f.name!r} is {given.field(f.name).type}, expected {f.type}"
+        for f in want
+        if not given.field(f.name).type.equals(f.type)
+    ]
+    i = next((i for i, (a, b) in enumerate(zip(names, expected, strict=True)) if a != b), None)
+    if i is not None:
+        problems.append(
+            f"column {i} is {names[i]!r}, expected {expected[i]!r} (the sensor layout's order)"
+        )
+    return problems
+
+
 def load_dataset(path: str | Path, expected_layout: SensorLayout | None = None) -> Dataset:
     """Read and validate a dataset; raise :class:`DatasetError` naming each problem found."""
     source = str(path)
@@ -235,15 +322,9 @@ def load_dataset(path: str | Path, expected_layout: SensorLayout | None = None) 
             f"{source}: sensor layout {list(layout.fsr_names)} does not match the expected "
             f"{list(expected_layout.fsr_names)}"
         )
-    problems: list[str] = []
-    want = schema(layout, "series" in table.column_names)
-    for f in want:
-        if f.name not in table.column_names:
-            problems.append(f"missing column {f.name!r}")
-        elif not table.schema.field(f.name).type.equals(f.type):
-            problems.append(
-                f"column {f.name!r} is {table.schema.field(f.name).type}, expected {f.type}"
-            )
+    problems = column_problems(table.schema, schema(layout, "series" in table.column_names))
+    if not problems and table.num_rows == 0:
+        problems.append("no rows: a dataset holds at least one grasp")
     if problems:
         raise DatasetError(f"{source}: " + "; ".join(problems))
     fsr = np.column_stack([table[c].to_numpy(zero_copy_only=False) for c in fsr_columns(layout)])
@@ -278,6 +359,16 @@ def load_dataset(path: str | Path, expected_layout: SensorLayout | None = None) 
     off_grid = np.abs((aoa / meta.aoa_step_deg) - np.round(aoa / meta.aoa_step_deg)) > 1e-3
     if off_grid.any():
         problems.append(f"aoa_deg off the {meta.aoa_step_deg} deg grid in {rows(off_grid)}")
+    grasp = numeric["grasp"]
+    beyond = (grasp < 0) | (grasp >= meta.grasps_per_aoa)
+    if beyond.any():
+        problems.append(f"grasp outside 0..{meta.grasps_per_aoa - 1} in {rows(beyond)}")
+    keys = np.rec.fromarrays([member, aoa, grasp])
+    _, first = np.unique(keys, return_index=True)
+    repeated = np.ones(len(keys), dtype=bool)
+    repeated[first] = False
+    if repeated.any():
+        problems.append(f"(member, aoa_deg, grasp) repeated in {rows(repeated)}")
     if problems:
         raise DatasetError(f"{source}: " + "; ".join(problems))
     series = None

@@ -39,7 +39,6 @@ from trusstouch.designer.linsolve import SOLVER_NAMES
 from trusstouch.designer.optimise import Checkpoint, Design, estimate_memory, optimise
 from trusstouch.designer.problem import DesignProblem, Found, ProblemError, ProblemSpec
 from trusstouch.designer.state import IterationRecord
-from trusstouch.drivers.protocol import ProtocolError, bounded_json
 from trusstouch.reports.design_report import (
     comparison_figure,
     convergence_figure,
@@ -48,10 +47,12 @@ from trusstouch.reports.design_report import (
 )
 from trusstouch.sim.designed_gripper import designed_gripper, write_designed_gripper
 from trusstouch.skills.errors import InputError
+from trusstouch.skills.files import TextFileError, read_text
 from trusstouch.skills.schema import (
     Document,
     SchemaError,
     Strict,
+    bounded_json,
     invalid,
     message,
     read_yaml,
@@ -138,14 +139,15 @@ class DesignLimits:
 def load_request(path: str | Path) -> DesignRequest:
     """The request of a JSON file; each error names the file, the line and the key."""
     try:
-        text = Path(path).read_text()
-    except OSError as e:
-        raise ProblemError(f"{path}: cannot read: {e.strerror}") from e
+        text = read_text(path)
+    except TextFileError as e:
+        where = str(path) if e.line is None else f"{path}:{e.line}"
+        raise ProblemError(f"{where}: cannot read: {e}") from e
     try:
         data = bounded_json(text, str(path))
     except json.JSONDecodeError as e:
         raise ProblemError(f"{path}:{e.lineno}: not JSON: {e.msg}") from e
-    except ProtocolError as e:  # nested too deep, an integer too large
+    except SchemaError as e:  # nested too deep, an integer too large
         raise ProblemError(e.problems) from e
     try:  # JSON is YAML, which gives the lines (JSON's own parser reads the numbers)
         lines = read_yaml(text, str(path)).lines

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -225,3 +226,17 @@ def test_a_file_of_another_kind_is_one_line(tmp_path: Path) -> None:
     assert _problems(tmp_path, "schema: [\n") == [
         "2: not valid YAML: expected the node content, but found '<stream end>'"
     ]
+
+
+def test_a_hostile_catalogue_is_refused_naming_the_file(tmp_path: Path) -> None:
+    path = tmp_path / "cat.yaml"
+    named = f"^cannot read catalogue {re.escape(str(path))}"
+    path.write_bytes(GOOD.replace("id: mine", "id: miné").encode("latin-1"))
+    with pytest.raises(CatalogueError, match=f"{named}:2: not UTF-8 text"):
+        load_catalogue(path)
+    assert _problems(tmp_path, GOOD + "  b: &b {members: [L30, *b]}\n") == [
+        "10: alias *b is inside the node it names (a recursive alias)"
+    ]
+    path.write_text(GOOD + "#" * 2**20)
+    with pytest.raises(CatalogueError, match=f"{named}: 1048[0-9]+ bytes"):
+        load_catalogue(path)

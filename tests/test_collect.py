@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 import signal
 import subprocess
@@ -48,7 +49,10 @@ def test_dask_workers_give_the_same_dataset(tmp_path: Path, reference: Path) -> 
     assert not out.with_name(out.name + ".parts").exists()
 
 
-def test_resume_after_interrupt(tmp_path: Path, reference: Path) -> None:
+def test_resume_after_interrupt(
+    tmp_path: Path, reference: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Resume keeps the good parts and collects again the pairs of damaged ones."""
     out = tmp_path / "int.parquet"
     saved: list[Path] = []
 
@@ -62,9 +66,18 @@ def test_resume_after_interrupt(tmp_path: Path, reference: Path) -> None:
     parts = out.with_name(out.name + ".parts")
     assert not out.exists()
     assert len(list(parts.glob("*.parquet"))) == 5
-    r = _set1(out)
-    assert r.resumed_pairs == 5
+    truncated, garbage, emptied = saved[:3]
+    truncated.write_bytes(truncated.read_bytes()[: truncated.stat().st_size // 2])
+    garbage.write_bytes(b"PAR1" + b"\0" * 100 + b"PAR1")
+    pq.write_table(pq.read_table(emptied).slice(0, 0), emptied)
+    with caplog.at_level(logging.WARNING, logger="trusstouch.sim.collect"):
+        r = _set1(out)
+    assert r.resumed_pairs == 2
     assert _rows(out) == _rows(reference)  # no duplicate, no lost grasp, same values
+    damaged = [rec.getMessage() for rec in caplog.records]
+    assert len(damaged) == 3
+    for part, why in ((truncated, "unreadable"), (garbage, "unreadable"), (emptied, "0 rows")):
+        assert any(m.startswith(f"{part}: {why}") and "collecting" in m for m in damaged), damaged
     again = _set1(out)
     assert again.elapsed_s == 0.0  # already complete
 

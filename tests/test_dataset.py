@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import json
+import re
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
+from trusstouch.cli.main import main
 from trusstouch.sim.gripper_description import GripperDescription
 from trusstouch.skills.catalogue import Catalogue
 from trusstouch.skills.dataset import META_KEY, DatasetError, load_dataset, read_meta
@@ -101,3 +106,78 @@ def test_schema_and_layout_problems(small: Path, tmp_path: Path) -> None:
     pq.write_table(t, broken)
     with pytest.raises(DatasetError, match="malformed trusstouch metadata"):
         read_meta(broken)
+
+
+def _with_meta(src: Path, dst: Path, edit: Callable[[dict[str, Any]], None]) -> Path:
+    table = pq.read_table(src)
+    meta = json.loads(table.schema.metadata[META_KEY])
+    edit(meta)
+    pq.write_table(table.replace_schema_metadata({META_KEY: json.dumps(meta).encode()}), dst)
+    return dst
+
+
+def _swap(t: pa.Table, a: str, b: str) -> pa.Table:
+    names = t.column_names
+    i, j = names.index(a), names.index(b)
+    names[i], names[j] = names[j], names[i]
+    return t.select(names)
+
+
+@pytest.mark.parametrize(
+    ("edit", "expected"),
+    [
+        (
+            lambda t: t.append_column("fsr_palm2", t["fsr_palm0"]),
+            "unknown column 'fsr_palm2' (not of the sensor layout)",
+        ),
+        (
+            lambda t: _swap(t, "fsr_left0", "fsr_left1"),
+            "column 10 is 'fsr_left1', expected 'fsr_left0' (the sensor layout's order)",
+        ),
+        (lambda t: t.slice(0, 0), "no rows: a dataset holds at least one grasp"),
+        (
+            lambda t: t.set_column(3, "grasp", pa.array(np.zeros(len(t), np.int32))),
+            "(member, aoa_deg, grasp) repeated in ",
+        ),
+    ],
+    ids=["extra-pad", "swapped-pads", "no-rows", "repeated-grasps"],
+)
+def test_columns_and_rows_must_match_the_metadata(
+    small: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], edit: Any, expected: str
+) -> None:
+    bad = _rewrite(small, tmp_path / "bad.parquet", edit)
+    with pytest.raises(DatasetError, match=re.escape(f"{bad}: ")) as e:
+        load_dataset(bad)
+    assert expected in str(e.value)
+    assert main(["dataset", "check", str(bad)]) == 2
+    assert main(["train", "--dataset", str(bad), "--out", str(tmp_path / "m.model")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 2
+    assert all(line.startswith(f"trusstouch: error: {bad}: ") and expected in line for line in err)
+
+
+@pytest.mark.parametrize(
+    ("edit", "expected"),
+    [
+        (lambda m: m.update(catalogue={}), "catalogue.id: required; "),
+        (lambda m: m["gripper"].update(sha256="0"), "gripper.sha256: must be a SHA-256 hash"),
+        (lambda m: m.pop("settings"), "settings: required"),
+        (lambda m: m.update(settings={}), "settings: must record the simulator's settings"),
+        (lambda m: m.update(members=[]), "members: List should have at least 1 item"),
+        (lambda m: m.update(grasps_per_aoa=0), "grasps_per_aoa: must be greater than or equal"),
+        (lambda m: m["layout"].update(fsr_names=[]), "layout.fsr_names: List should have at"),
+        (lambda m: m.update(colour="red"), "colour: unknown key"),
+    ],
+    ids=[
+        *("catalogue", "gripper-hash", "no-settings", "empty-settings"),
+        *("members", "grasps", "layout", "unknown"),
+    ],
+)
+def test_stripped_metadata_is_refused(
+    small: Path, tmp_path: Path, edit: Callable[[dict[str, Any]], None], expected: str
+) -> None:
+    bad = _with_meta(small, tmp_path / "meta.parquet", edit)
+    with pytest.raises(DatasetError) as e:
+        load_dataset(bad)
+    assert str(e.value).startswith(f"{bad}: trusstouch metadata: ")
+    assert expected in str(e.value)

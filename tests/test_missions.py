@@ -153,8 +153,10 @@ def test_run_on_the_embedded_simulator_with_a_log(small: Path, tmp_path: Path) -
         == 0
     )
     entries = [json.loads(line) for line in log.read_text().splitlines()]
-    assert entries[0]["tick"] == 1
-    assert all(e["changed"] for e in entries)
+    assert entries[0]["tick"] == 0  # the tree's shape and the world, before the first tick
+    assert {"tree", "world"} <= set(entries[0])
+    news = {"tree", "grid", "grasp", "recognition", "steps", "pose", "climber"}
+    assert all(e["changed"] or news & set(e) for e in entries[1:])  # each says what changed
     beliefs = [e["belief"] for e in entries if e["belief"]]
     assert beliefs[-1]["best"] == "T50x50x6"
     assert beliefs[-1]["confidence"] >= 0.99
@@ -206,6 +208,7 @@ def test_run_publishes_the_snapshots_on_zenoh(small: Path, tmp_path: Path) -> No
             time.sleep(0.05)
         sub.undeclare()
     assert code == 0
+    assert all(isinstance(r.pop("sent_at"), float) for r in received)  # stamped when sent
     assert received == [json.loads(line) for line in lines]
 
 
@@ -375,3 +378,101 @@ def test_a_skill_built_in_code_refuses_what_its_parameters_exclude() -> None:
         create_climb_route()
     with pytest.raises(InputError, match=r"confidence: must be a finite number"):
         create_climb_route(goal="h1.0", confidence=float("nan"))
+
+
+# -- hostile files: bounded size, nesting and alias expansion, capped problem lists ---------
+
+HEAD = "schema: trusstouch-mission/1\nmission: t\n"
+
+
+def _laughs(levels: int, leaf: str = "{skill: recognise_bean}") -> str:
+    """A tree of 10**levels leaves written in a few lines: each level is a sequence of ten
+    aliases of the level below (YAML's "billion laughs")."""
+    lines = [f"l0: &l0 {leaf}"]
+    for n in range(1, levels + 1):
+        kids = ", ".join([f"*l{n - 1}"] * 10)
+        lines.append(f"l{n}: &l{n} {{sequence: {{memory: true, children: [{kids}]}}}}")
+    return HEAD + "x: {" + ", ".join(lines) + "}\n" + f"tree: *l{levels}\n"
+
+
+HUGE = HEAD + "#" * 2**20 + "\n"
+
+
+def _trees(*trees: str) -> str:
+    """A BT.CPP XML mission of BehaviorTrees ``L0``, ``L1``, ... whose main tree is L0."""
+    body = "".join(
+        f'<BehaviorTree ID="L{n}">{tree}</BehaviorTree>\n' for n, tree in enumerate(trees)
+    )
+    return f'<root BTCPP_format="4" main_tree_to_execute="L0">\n{body}</root>\n'
+
+
+SUBTREES = '<SubTree ID="L{0}"/>' * 10
+XML_LAUGHS = _trees(
+    *[f"<Sequence>{SUBTREES.format(n + 1)}</Sequence>" for n in range(6)], "<Release/>"
+)
+"""Six levels of ten SubTrees of the level below: 10**6 releases in eight lines."""
+XML_CHAIN = _trees(
+    *["<Sequence>" * 10 + f'<SubTree ID="L{n + 1}"/>' + "</Sequence>" * 10 for n in range(30)],
+    "<Release/>",
+)
+"""Thirty SubTrees, each ten sequences deep: 300 nested sequences."""
+XML_HUGE = _trees("<Release/>") + "<!--" + "x" * 2**20 + "-->\n"
+
+
+@pytest.mark.parametrize(
+    ("suffix", "text", "expected"),
+    [
+        (
+            ".yaml",
+            HEAD + "tree: &t {sequence: {memory: true, children: [*t]}}\n",
+            ":3: alias *t is inside the node it names (a recursive alias)",
+        ),
+        (".yaml", HEAD + "tree: " + "[" * 5000 + "]" * 5000 + "\n", ":3: nested more than 50 deep"),
+        (".yaml", _laughs(9), ":3: more than 100000 nodes once aliases are expanded"),
+        (
+            ".yaml",
+            HEAD + "a: &a [[1]]\nb: &b [*a, *a]\n" + "tree: " + "[" * 48 + "*b" + "]" * 48 + "\n",
+            ":5: nested more than 50 deep",
+        ),
+        (".yaml", HUGE, f": cannot read: {len(HUGE)} bytes, more than the limit of 1048576"),
+        (".yaml", HEAD + "description: café\n", ":3: cannot read: not UTF-8 text (byte 0xe9"),
+        (".xml", XML_LAUGHS, ":8: more than 100000 nodes once SubTrees are inlined"),
+        (".xml", XML_CHAIN, ":3: the tree is nested more than 50 deep"),
+        (".xml", XML_HUGE, f": cannot read: {len(XML_HUGE)} bytes, more than"),
+        (".xml", _trees('<Release name="café"/>'), ":2: cannot read: not UTF-8 text (byte 0xe9"),
+        (
+            ".xml",
+            _trees(f'<RecogniseBeam budget="{"[" * 5000}{"]" * 5000}"/>'),
+            ":2: tree.params.budget: must be a valid integer, unable to parse string as an "
+            f"integer, got '{'[' * 37}...{']' * 38}'",
+        ),
+    ],
+    ids=[
+        *("recursive", "deep", "laughs", "deep-alias", "huge", "latin-1"),
+        *("xml-laughs", "xml-chain", "xml-huge", "xml-latin-1", "xml-deep-value"),
+    ],
+)
+def test_a_hostile_mission_file_is_one_clear_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], suffix: str, text: str, expected: str
+) -> None:
+    path = tmp_path / f"m{suffix}"
+    path.write_bytes(text.encode("latin-1"))
+    start = time.perf_counter()
+    assert main(["mission", "validate", str(path)]) == 2
+    assert time.perf_counter() - start < 1.0
+    [err] = capsys.readouterr().err.splitlines()
+    assert err.startswith(f"trusstouch: error: {path}{expected}"), err
+
+
+def test_ten_thousand_problems_are_cut_to_the_first_fifty(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _write(tmp_path, _laughs(4))
+    with pytest.raises(MissionError) as e:
+        load_mission(path)
+    assert len(e.value.problems) == 10**4 + 1  # every leaf's skill, and the unknown key x
+    assert main(["mission", "validate", str(path)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 51, err[-3:]
+    assert "unknown skill 'recognise_bean'" in err[0]
+    assert err[-1] == f"... and {10**4 + 1 - 50} more problems"

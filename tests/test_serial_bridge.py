@@ -6,13 +6,20 @@ from __future__ import annotations
 import socket
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 
 from trusstouch.drivers.firmware_emulator import FirmwareEmulator
 from trusstouch.drivers.gripper_client import ZenohGripper, ZenohRequest
 from trusstouch.drivers.serial_node import SerialBridgeNode
-from trusstouch.drivers.serial_protocol import SerialFrameError, checksum, decode, encode
+from trusstouch.drivers.serial_protocol import (
+    MAX_LINE,
+    SerialFrameError,
+    checksum,
+    decode,
+    encode,
+)
 from trusstouch.drivers.session import open_session
 from trusstouch.skills.catalogue import Catalogue
 from trusstouch.skills.gripper_interface import RequestState
@@ -102,3 +109,63 @@ def test_missing_serial_port_is_a_clear_error() -> None:
         pytest.raises(ConnectionError, match="cannot open serial port"),
     ):
         SerialBridgeNode(session, "/dev/does-not-exist")
+
+
+def _frame(counts: list[int] | None = None, strokes: tuple[int, ...] = (1000, 2000, 3000)) -> str:
+    """A frame body of gripper #6 (12 pads) with these counts and strokes (0.01 mm)."""
+    counts = [100] * 12 if counts is None else counts
+    return ",".join(["F", str(len(counts)), *map(str, counts), *map(str, strokes)])
+
+
+@pytest.mark.parametrize(
+    ("kind", "line", "expected"),
+    [
+        ("F", _frame([5000] + [100] * 11), "FSR palm0 reads 5000, outside 0..1023"),
+        ("F", _frame([100] * 5 + [-7] + [100] * 6), "FSR left3 reads -7, outside 0..1023"),
+        ("F", _frame([40000] + [100] * 11), "FSR palm0 reads 40000, outside 0..1023"),
+        ("F", _frame([100] * 11), "frame has 11 FSR readings, the gripper has 12"),
+        ("F", _frame(strokes=(1000, -100_000_000, 3000)), "stroke_stall_mm is -1000000.0 mm"),
+        ("F", _frame(strokes=(10**14, 2000, 3000)), "stroke_contact_mm is 1000000000000.0 mm"),
+        ("F", _frame()[:-5], "frame has 12 FSR readings and 2 strokes, expected 12 and 3"),
+        ("F", "F," + "1" * 2**20, "line longer than 256 bytes"),
+        ("F", "K,G,1", "grasp answered without a frame"),
+        ("K", "K,G,7", "holding must be 0 or 1, got '7'"),
+    ],
+    ids=[
+        *("5000", "-7", "40000", "11-pads", "stroke-1e6", "stroke-1e12", "2-strokes"),
+        *("1MB", "no-frame", "holding-7"),
+    ],
+)
+def test_a_bad_grasp_answer_is_a_bad_frame(
+    rig: tuple[FirmwareEmulator, ZenohGripper], kind: str, line: str, expected: str
+) -> None:
+    emulator, gripper = rig
+    emulator.override[kind] = line
+    t0 = time.monotonic()
+    bad = _wait(gripper.grasp())
+    assert time.monotonic() - t0 < 1.0
+    assert bad.state is RequestState.FAILED
+    assert bad.error is not None
+    assert bad.error.startswith("bad_frame: "), bad.error
+    assert expected in bad.error
+    assert _wait(gripper.release()).state is RequestState.DONE  # the bridge kept serving
+    assert _wait(gripper.grasp()).state is RequestState.DONE
+
+
+def test_a_release_answered_holding_is_refused(rig: tuple[FirmwareEmulator, ZenohGripper]) -> None:
+    emulator, gripper = rig
+    assert _wait(gripper.grasp()).state is RequestState.DONE
+    emulator.override["K"] = "K,R,1"
+    release = _wait(gripper.release())
+    assert release.state is RequestState.FAILED
+    assert release.error == "bad_frame: a release answered K,R,1: the gripper still holds"
+    assert gripper.holding
+    status = _wait(gripper.status())
+    assert status.state is RequestState.DONE
+    assert _wait(gripper.release()).state is RequestState.DONE
+    assert not gripper.holding
+
+
+def test_the_protocol_page_states_the_bounds() -> None:
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "serial_protocol.md").read_text()
+    assert f"longer than {MAX_LINE} bytes" in doc

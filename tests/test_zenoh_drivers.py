@@ -25,8 +25,6 @@ from trusstouch.bt.recognise_beam import create_recognise_beam_subtree
 from trusstouch.drivers import keys
 from trusstouch.drivers.gripper_client import ZenohGripper
 from trusstouch.drivers.protocol import (
-    MAX_DEPTH,
-    MAX_INTEGER,
     OPS,
     ProtocolError,
     json_object,
@@ -40,6 +38,7 @@ from trusstouch.drivers.session import open_session
 from trusstouch.skills.dataset import load_dataset
 from trusstouch.skills.gripper_interface import RequestState
 from trusstouch.skills.model import TactileModel, train_model
+from trusstouch.skills.schema import MAX_DEPTH, MAX_INTEGER
 
 
 def _free_port() -> int:
