@@ -1,6 +1,7 @@
 """The mission monitor: snapshot to screen (p50, p95) in headless Chromium at the mission's
-tick rate (real time), and the mission's ticks per second with 5 viewers against none.
-Prints its figures; asserts nothing.
+tick rate (real time), and the mission's ticks per second with 5 viewers against none. The
+monitor runs in a process of its own, as an operator runs it; the browsers share this
+machine's cores with the mission. Prints its figures; asserts nothing.
 
     python bench/bench_monitor.py [--viewers 5] [--model M]
 """
@@ -8,19 +9,20 @@ Prints its figures; asserts nothing.
 from __future__ import annotations
 
 import argparse
+import subprocess
 import sys
 import tempfile
 import time
+import urllib.request
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from monitor_harness import MonitorThread, chromium, page_state, wait_until
+from monitor_harness import chromium, page_state, wait_until
 
 from trusstouch.bt.missions import load_mission
 from trusstouch.cli.compose import run_mission
-from trusstouch.drivers.monitor import Feed
 from trusstouch.drivers.snapshot_publisher import SnapshotPublisher
 from trusstouch.sim.collect import collect
 from trusstouch.sim.gripper_description import load_gripper
@@ -57,19 +59,36 @@ def _model(path: Path | None, tmp: Path) -> TactileModel:
     return train_model(load_dataset(data), n_trees=60, seed=0, n_jobs=1)
 
 
+def _monitor(robot: str, endpoint: str, port: int) -> subprocess.Popen[bytes]:
+    """``trusstouch monitor`` in a process of its own, as an operator runs it."""
+    args = ["monitor", "--robot", robot, "--connect", endpoint, "--port", str(port)]
+    process = subprocess.Popen([sys.executable, "-m", "trusstouch.cli.main", *args])
+    url = f"http://127.0.0.1:{port}/"
+
+    def up() -> bool:
+        try:
+            with urllib.request.urlopen(url, timeout=1):
+                return True
+        except OSError:
+            return False
+
+    wait_until(up, 60, why="the monitor's page")
+    return process
+
+
 def _run(model: TactileModel, viewers: int, pace: float) -> tuple[float, int, list[float]]:
     """Run the mission published to a monitor with ``viewers`` browsers open: wall seconds,
     ticks, and the browsers' snapshot-to-screen latencies."""
     endpoint = f"tcp/127.0.0.1:{_port()}"
     robot = f"bench-{time.monotonic_ns()}"
-    feed = Feed("bench", "live", "waiting")
+    port = _port()
     browsers = []
     with SnapshotPublisher(robot, listen=[endpoint]) as publisher:
-        monitor = MonitorThread(feed, _port(), robot=robot, connect=[endpoint])
+        monitor = _monitor(robot, endpoint, port)
         try:
             browsers = [chromium(1280, 1000) for _ in range(viewers)]
             for b in browsers:
-                b.get(monitor.url)
+                b.get(f"http://127.0.0.1:{port}/")
             for b in browsers:
                 wait_until(lambda b=b: page_state(b)["connection"] == "live", 30)
             start = time.perf_counter()
@@ -83,7 +102,8 @@ def _run(model: TactileModel, viewers: int, pace: float) -> tuple[float, int, li
         finally:
             for b in browsers:
                 b.quit()
-            monitor.close()
+            monitor.terminate()
+            monitor.wait(10)
 
 
 def main() -> None:

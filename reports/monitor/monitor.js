@@ -12,6 +12,9 @@ let following = true;    // live: always the newest
 let state = fresh();
 let appliedUpTo = -1;
 let drawPending = false;
+let lastDraw = 0;
+const MIN_FRAME_MS = 50;  // at most 20 frames a second: enough to watch, light on the CPU
+const drawn = {};         // what each panel last drew (a panel whose data is unchanged is left)
 const collapsed = new Set();  // subtrees folded by the viewer
 const decided = new Set();    // nodes whose default (folded below depth 2) is set
 let treeVersion = -1, drawnTreeVersion = -2;
@@ -23,6 +26,7 @@ function fresh() {
     tick: 0, time_s: 0, nodes: new Map(), root: null, status: new Map(), message: new Map(),
     belief: null, grid: null, grasp: null, climber: null, pose: null, world: null,
     recognitions: [], steps: [], events: [], treeVersion: 0, sentAt: null,
+    dirty: new Set(),  // nodes changed since the tree was last drawn
   };
 }
 
@@ -39,6 +43,7 @@ function apply(st, e) {
     st.treeVersion += 1;
   }
   for (const c of e.changed || []) {
+    st.dirty.add(c.id);
     st.status.set(c.id, c.status);
     st.message.set(c.id, c.message);
     const refused = /denied|refus/i.test(c.message || "");
@@ -52,7 +57,7 @@ function apply(st, e) {
 }
 
 function stateAt(index) {
-  if (index < appliedUpTo) { state = fresh(); appliedUpTo = -1; }
+  if (index < appliedUpTo) { state = fresh(); appliedUpTo = -1; drawnTreeVersion = -2; }
   for (let i = appliedUpTo + 1; i <= index; i++) apply(state, entries[i]);
   appliedUpTo = index;
   return state;
@@ -67,7 +72,10 @@ function receive(batch) {
 function scheduleDraw() {
   if (drawPending) return;
   drawPending = true;
-  requestAnimationFrame(() => { drawPending = false; draw(); });
+  const wait = Math.max(0, MIN_FRAME_MS - (performance.now() - lastDraw));
+  setTimeout(() => requestAnimationFrame(() => {
+    drawPending = false; lastDraw = performance.now(); draw();
+  }), wait);
 }
 
 // ---- drawing -------------------------------------------------------------------------
@@ -83,19 +91,37 @@ function draw() {
   const st = stateAt(shownIndex);
   $("tick").textContent = `tick ${st.tick} · ${st.time_s.toFixed(1)} s`;
   $("tick").dataset.tick = st.tick;
-  drawTree(st); drawSafety(st); drawBelief(st); drawPads(st); drawTower(st); drawTables(st);
+  drawTree(st);
+  // A panel is drawn again only when its data changed (the state object is replaced then).
+  const panels = [
+    [drawSafety, [st.climber]], [drawBelief, [st.belief, st.grid]], [drawPads, [st.grasp]],
+    [drawTower, [st.world, st.pose, st.climber, st.steps]],
+    [drawTables, [st.steps, st.recognitions.length, st.events.length, st.world]],
+  ];
+  for (const [panel, data] of panels) {
+    const seen = drawn[panel.name];
+    if (seen && seen.state === st && seen.data.every((d, i) => d === data[i])) continue;
+    drawn[panel.name] = { state: st, data };
+    panel(st);
+  }
   if (st.sentAt && following) window.ttLatencies.push(Date.now() / 1000 - st.sentAt);
   window.ttRendered += 1;
 }
 
+let rows = new Map();  // node id -> its row in the drawn tree
+
 function drawTree(st) {
   const box = $("tree");
+  let ids = st.dirty;
   if (st.treeVersion !== drawnTreeVersion) {
     drawnTreeVersion = st.treeVersion;
     box.innerHTML = st.root === null ? "" : `<ul>${treeRow(st, st.root, 0)}</ul>`;
+    rows = new Map([...box.querySelectorAll("li[data-id]")].map((li) => [Number(li.dataset.id), li]));
+    ids = rows.keys();
   }
-  for (const row of box.querySelectorAll("li[data-id]")) {
-    const id = Number(row.dataset.id);
+  for (const id of ids) {
+    const row = rows.get(id);
+    if (!row) continue;
     const status = st.status.get(id) || "INVALID";
     const line = row.firstElementChild;
     if (row.dataset.status !== status) {
@@ -106,6 +132,7 @@ function drawTree(st) {
     const m = line.querySelector(".msg");
     if (m.textContent !== msg) m.textContent = msg;
   }
+  st.dirty = new Set();
 }
 
 function treeRow(st, id, depth) {
