@@ -30,6 +30,8 @@ from trusstouch.skills.catalogue import load_catalogue
 from trusstouch.skills.dataset import load_dataset
 from trusstouch.skills.model import TactileModel, train_model
 
+SETTLE_S = 5.0
+"""How long the browsers are left after their pages load, before the mission starts."""
 MISSION = Path(__file__).resolve().parents[1] / "tests" / "data" / "short_tower_mission.yaml"
 
 
@@ -91,6 +93,7 @@ def _run(model: TactileModel, viewers: int, pace: float) -> tuple[float, int, li
                 b.get(f"http://127.0.0.1:{port}/")
             for b in browsers:
                 wait_until(lambda b=b: page_state(b)["connection"] == "live", 30)
+            time.sleep(SETTLE_S)  # the pages loaded: the browsers idle before the mission
             start = time.perf_counter()
             result = run_mission(load_mission(MISSION), model, [publisher], seed=0, pace=pace)
             wall = time.perf_counter() - start
