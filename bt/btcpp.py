@@ -29,11 +29,9 @@ SubTrees are inlined (a SubTree used ten times in a tree used ten times ... is X
 
 from __future__ import annotations
 
-import types
-import typing
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, Union
+from typing import Any
 
 import yaml
 from lxml import etree
@@ -48,6 +46,7 @@ from trusstouch.skills.schema import (
     SchemaError,
     check_size,
     dotted,
+    plain_type,
     read_source,
 )
 
@@ -137,19 +136,8 @@ def export_mission(data: Mapping[str, Any], skills: Mapping[str, Callable[..., A
 
 
 def _port_type(annotation: Any) -> str:
-    t = _plain(annotation)
+    t = plain_type(annotation)
     return PORT_TYPES.get(t, "std::string") if isinstance(t, type) else "std::string"
-
-
-def _plain(annotation: Any) -> Any:
-    """The type an annotation says, without its constraints or ``| None``."""
-    while typing.get_origin(annotation) is typing.Annotated:
-        annotation = typing.get_args(annotation)[0]
-    if typing.get_origin(annotation) in (Union, types.UnionType):
-        options = [a for a in typing.get_args(annotation) if a is not type(None)]
-        if len(options) == 1:
-            return _plain(options[0])
-    return annotation
 
 
 def tree_nodes_model(skills: Mapping[str, Callable[..., Any]]) -> etree._Element:
@@ -224,7 +212,7 @@ class _Reader:
         """An attribute's value as the YAML file would give it: a number or a boolean where
         YAML's resolver reads one (so nothing else is parsed), otherwise, and where a name
         is meant, the text."""
-        if _plain(annotation) is str:
+        if plain_type(annotation) is str:
             return text
         tag = _RESOLVER.resolve(yaml.ScalarNode, text.strip(), (True, False))  # type: ignore[no-untyped-call]
         return yaml.safe_load(text) if tag in SCALARS else text

@@ -105,17 +105,16 @@ def _with_world(
     truth a viewer shows beside what was recognised) and the robot's pose when it moved."""
     if not sinks:
         return []
-    told: dict[str, Any] = {}
+    told: dict[str, Any] = {"world": world}
+    """What the next entry is to carry: the world once, the pose whenever it moved."""
+    last_pose: list[Any] = [None]
 
     def tell(entry: dict[str, Any]) -> None:
-        extra: dict[str, Any] = {}
-        if not told:
-            extra["world"] = world
         now = pose()
-        if told.get("pose") != now:
-            extra["pose"] = told["pose"] = now
-        told["world"] = True
-        shown = {**entry, **extra}
+        if now != last_pose[0]:
+            told["pose"] = last_pose[0] = now
+        shown = {**entry, **told}
+        told.clear()
         for sink in sinks:
             sink(shown)
 

@@ -310,24 +310,25 @@ def allowed_keys(model: Any, loc: Loc) -> list[str] | None:
         target = _step(target, part)
         if target is None:
             return None
-    target = _unwrap(target)
+    target = plain_type(target)
     if isinstance(target, type) and issubclass(target, pydantic.BaseModel):
         return sorted(f.alias or name for name, f in target.model_fields.items())
     return None
 
 
-def _unwrap(t: Any) -> Any:
+def plain_type(t: Any) -> Any:
+    """The type an annotation says, without its constraints (``Annotated``) or ``| None``."""
     while typing.get_origin(t) is typing.Annotated:
         t = typing.get_args(t)[0]
     if typing.get_origin(t) in (Union, types.UnionType):
         options = [a for a in typing.get_args(t) if a is not type(None)]
         if len(options) == 1:
-            return _unwrap(options[0])
+            return plain_type(options[0])
     return t
 
 
 def _step(t: Any, part: str | int) -> Any:
-    t = _unwrap(t)
+    t = plain_type(t)
     origin = typing.get_origin(t)
     if _is_tag(part) and origin in (Union, types.UnionType):
         name = str(part)[1:-1]
