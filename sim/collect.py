@@ -1,17 +1,12 @@
 """Tactile data collection: every (member, AoA) pair of a target set, N grasps each.
 
 Pairs are independent simulations, run on dask.distributed (a local cluster by default, or
-an existing scheduler). Each finished pair is saved at once, atomically, in ``<out>.parts/``;
-an interrupted run, rerun with the same settings, resumes from there with no duplicate and no
-lost grasp, and the final dataset is assembled atomically when every pair is in. A part file
-that does not hold its pair's rows (truncated, corrupt, other columns) is logged and its pair
-collected again.
+an existing scheduler). Each finished pair is saved at once (:class:`PartStore`), so that an
+interrupted run, rerun with the same settings, resumes with no duplicate and no lost grasp.
 """
 
 from __future__ import annotations
 
-import logging
-import shutil
 import time
 import zlib
 from collections.abc import Callable
@@ -21,28 +16,16 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 from tqdm import tqdm
 
 from trusstouch.jobs.cluster import dask_client
 from trusstouch.sim.grasp import SimSettings, cached_world
 from trusstouch.sim.gripper_description import GripperDescription
 from trusstouch.skills.catalogue import Catalogue, Member, TargetSet
-from trusstouch.skills.dataset import (
-    DatasetError,
-    DatasetMeta,
-    column_problems,
-    read_meta,
-    schema,
-    table_from_observations,
-    write_table,
-)
+from trusstouch.skills.collection_parts import PartStore
+from trusstouch.skills.dataset import DatasetMeta, table_from_observations
 from trusstouch.skills.errors import InputError
-from trusstouch.skills.files import atomic_path, write_text_atomic
 from trusstouch.skills.tactile import SensorLayout
-
-MANIFEST = "manifest.json"
-log = logging.getLogger(__name__)
 
 
 def layout_of(gripper: GripperDescription) -> SensorLayout:
@@ -110,34 +93,6 @@ def collection_meta(
     )
 
 
-def _part_name(member_id: str, aoa_deg: float) -> str:
-    safe = "".join(c if c.isalnum() or c in "._-" else "_" for c in member_id)
-    return f"{safe}__{aoa_deg:+07.2f}.parquet"
-
-
-def _part_problem(
-    path: Path, want: pa.Schema, member_id: str, aoa_deg: float, grasps: int
-) -> str | None:
-    """Why the part file of a pair cannot be used (unreadable, other columns, not the pair's
-    ``grasps`` rows), or None when it can."""
-    try:
-        table = pq.read_table(path)
-    except (OSError, pa.ArrowException) as e:
-        return f"unreadable ({e})"
-    problems = column_problems(table.schema, want)
-    if problems:
-        return "; ".join(problems)
-    if table.num_rows != grasps:
-        return f"{table.num_rows} rows, expected {grasps}"
-    expected = {
-        "member": [member_id] * grasps,
-        "aoa_deg": [float(np.float32(aoa_deg))] * grasps,
-        "grasp": list(range(grasps)),
-    }
-    wrong = [name for name, values in expected.items() if table[name].to_pylist() != values]
-    return f"{', '.join(wrong)} not the pair's" if wrong else None
-
-
 def collect(
     catalogue: Catalogue,
     target: TargetSet,
@@ -155,38 +110,15 @@ def collect(
     if grasps_per_aoa < 1:
         raise InputError(f"grasps per AoA must be at least 1, got {grasps_per_aoa}")
     settings = settings or SimSettings()
-    out = Path(out)
     meta = collection_meta(catalogue, target, gripper, settings, grasps_per_aoa, seed)
     pairs = list(target.pairs())
     t0 = time.perf_counter()
-    if out.exists():
-        existing = read_meta(out)
-        if existing.same_source(meta):
-            return CollectionResult(
-                out, len(pairs) * grasps_per_aoa, len(pairs), len(pairs), 0.0, 0.0
-            )
-        raise DatasetError(f"{out} exists with other settings; remove it or choose another --out")
-    parts = out.with_name(out.name + ".parts")
-    manifest = parts / MANIFEST
-    if manifest.exists():
-        previous = DatasetMeta.from_json(manifest.read_text(), str(manifest))
-        if not previous.same_source(meta):
-            raise DatasetError(
-                f"{parts} holds an interrupted collection with other settings; "
-                "rerun it with its own settings, or delete the folder"
-            )
-    else:
-        parts.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(manifest, meta.to_json())
-    want = schema(meta.layout, settings.record_series)
-    todo = []
-    for m, a in pairs:
-        path = parts / _part_name(m.id, a)
-        if not path.exists():
-            todo.append((m, a))
-        elif (why := _part_problem(path, want, m.id, a, grasps_per_aoa)) is not None:
-            log.warning("%s: %s; collecting the pair (%s, %g deg) again", path, why, m.id, a)
-            todo.append((m, a))
+    store = PartStore(out, meta, settings.record_series)
+    if store.complete:
+        return CollectionResult(
+            store.out, len(pairs) * grasps_per_aoa, len(pairs), len(pairs), 0.0, 0.0
+        )
+    todo = store.missing(pairs)
     resumed = len(pairs) - len(todo)
     bar = tqdm(
         total=len(pairs) * grasps_per_aoa,
@@ -200,9 +132,7 @@ def collect(
 
     def save(member_id: str, aoa: float, table: pa.Table) -> None:
         nonlocal sim_time
-        path = parts / _part_name(member_id, aoa)
-        with atomic_path(path) as tmp:
-            pq.write_table(table, tmp)
+        path = store.save(member_id, aoa, table)
         sim_time += float(np.sum(table["sim_time_s"].to_numpy()))
         bar.update(table.num_rows)
         if on_part is not None:
@@ -228,9 +158,12 @@ def collect(
                     save(*futures[fut], fut.result())
     finally:
         bar.close()
-    tables = [pq.read_table(parts / _part_name(m.id, a)) for m, a in pairs]
-    write_table(out, pa.concat_tables(tables), meta)
-    shutil.rmtree(parts)
+    store.assemble(pairs)
     return CollectionResult(
-        out, len(pairs) * grasps_per_aoa, len(pairs), resumed, time.perf_counter() - t0, sim_time
+        store.out,
+        len(pairs) * grasps_per_aoa,
+        len(pairs),
+        resumed,
+        time.perf_counter() - t0,
+        sim_time,
     )

@@ -1,5 +1,6 @@
 """Tactile datasets: Parquet tables, one row a grasp, with the metadata that makes them
-reproducible and comparable (catalogue, gripper, sensor layout, noise settings, seed).
+reproducible and comparable (catalogue, gripper, sensor layout, noise settings, seed) and
+says where they come from: the simulator, or a real gripper on a rig.
 
 The loader validates the metadata (every key, as written by the collection), the columns
 (exactly the sensor layout's, in order), the rows (at least one, each grasp once) and the
@@ -18,15 +19,16 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 from numpy.typing import NDArray
-from pydantic import AfterValidator, Field, StrictInt
+from pydantic import AfterValidator, Field, StrictInt, model_validator
 
 from trusstouch.skills.errors import InputError
 from trusstouch.skills.files import atomic_path
-from trusstouch.skills.schema import Strict, validate_data
+from trusstouch.skills.schema import Strict, invalid, validate_data
 from trusstouch.skills.tactile import Observation, SensorLayout
 
-Format = Literal["trusstouch-dataset/1"]
+Format = Literal["trusstouch-dataset/2", "trusstouch-dataset/1"]
 FORMAT: str = get_args(Format)[0]
+"""What is written. Format 1 (before a dataset said its source) is read as simulated."""
 META_KEY = b"trusstouch"
 LABEL_SEPARATOR = "@"
 
@@ -48,13 +50,45 @@ def _sha256(text: str) -> str:
     return text
 
 
-def _recorded(settings: dict[str, Any]) -> dict[str, Any]:
-    if not settings:
-        raise ValueError("must record the simulator's settings, got {}")
-    return settings
-
-
 Name = Annotated[str, Field(strict=True, min_length=1)]
+Text = Annotated[str, Field(strict=True)]
+
+
+class SimSource(Strict):
+    """A dataset simulated by ``sim collect``: its ``settings`` are the simulator's."""
+
+    kind: Literal["sim"] = "sim"
+
+
+class RigSource(Strict):
+    """A dataset recorded with a real gripper (``rig collect``): which part, on which rig,
+    how its AoAs were set, and what the operator noted. Its truth columns are the rig's
+    commanded values (``true_aoa_deg`` is the AoA set, the offsets 0) and ``sim_time_s``
+    holds each grasp's measured duration."""
+
+    kind: Literal["rig"] = "rig"
+    gripper_serial: Text
+    rig: Text
+    aoa_mode: Literal["turntable", "prompt"]
+    driver: Name
+    """The gripper driver's robot/gripper name on zenoh."""
+    notes: Text = ""
+    retries: Annotated[StrictInt, Field(ge=0)]
+    """How often a faulty grasp was tried again before it was skipped."""
+
+
+Source = Annotated[SimSource | RigSource, Field(discriminator="kind")]
+
+
+class Skipped(Strict):
+    """A grasp a collection tried and did not store: its pair, index, tries and the last
+    reason (a fault the node reported, readings that failed validation)."""
+
+    member: Name
+    aoa_deg: float
+    grasp: Annotated[StrictInt, Field(ge=0)]
+    attempts: Annotated[StrictInt, Field(ge=1)]
+    reason: Text
 
 
 class _Stamp(Strict):
@@ -83,8 +117,22 @@ class _MetaFile(Strict):
     seed: Annotated[StrictInt, Field(ge=0)]
     catalogue: _Stamp
     gripper: _Stamp
-    settings: Annotated[dict[str, Any], AfterValidator(_recorded)]
+    settings: dict[str, Any]
     versions: dict[str, str] = Field(default_factory=dict)
+    source: Source | None = None
+    skipped: list[Skipped] | None = None
+
+    @model_validator(mode="after")
+    def _of_its_format(self) -> _MetaFile:
+        if self.format == FORMAT and (self.source is None or self.skipped is None):
+            raise ValueError(f"{FORMAT} metadata records its source and its skipped grasps")
+        if self.format != FORMAT and (self.source is not None or self.skipped is not None):
+            raise ValueError(f"{self.format} metadata has no source or skipped grasps")
+        if not isinstance(self.source, RigSource) and not self.settings:
+            raise invalid(
+                type(self).__name__, [(("settings",), "must record the simulator's settings")]
+            )
+        return self
 
 
 @dataclass(frozen=True)
@@ -101,6 +149,13 @@ class DatasetMeta:
     gripper: dict[str, str]
     settings: dict[str, Any]
     versions: dict[str, str] = field(default_factory=dict)
+    source: SimSource | RigSource = field(default_factory=SimSource)
+    skipped: tuple[Skipped, ...] = ()
+    """Grasps tried and not stored (a rig's faults): the dataset lacks their rows."""
+
+    @property
+    def simulated(self) -> bool:
+        return isinstance(self.source, SimSource)
 
     def to_json(self) -> str:
         d = {
@@ -115,6 +170,8 @@ class DatasetMeta:
             "gripper": self.gripper,
             "settings": self.settings,
             "versions": self.versions,
+            "source": self.source.model_dump(),
+            "skipped": [k.model_dump() for k in self.skipped],
         }
         return json.dumps(d, sort_keys=True)
 
@@ -143,13 +200,17 @@ class DatasetMeta:
             gripper=spec.gripper.model_dump(),
             settings=spec.settings,
             versions=spec.versions,
+            source=spec.source or SimSource(),
+            skipped=tuple(spec.skipped or ()),
         )
 
     def same_source(self, other: DatasetMeta) -> bool:
-        """Whether two datasets come from the same catalogue, gripper, settings and seed."""
+        """Whether two datasets come from the same catalogue, gripper, settings, seed and
+        source (the versions and the grasps skipped along the way aside)."""
         a, b = json.loads(self.to_json()), json.loads(other.to_json())
         for d in (a, b):
             d.pop("versions")
+            d.pop("skipped")
         return bool(a == b)
 
 
@@ -386,5 +447,56 @@ def load_dataset(path: str | Path, expected_layout: SensorLayout | None = None) 
         canonical_aoa_deg=numeric["canonical_aoa_deg"].astype(np.float32),
         grasp=numeric["grasp"].astype(np.int32),
         true_aoa_deg=numeric["true_aoa_deg"].astype(np.float32),
+        series=series,
+    )
+
+
+def combine(datasets: Sequence[Dataset]) -> Dataset:
+    """Several datasets as one (real and simulated grasps trained on together). They must
+    share what makes their grasps comparable: the sensor layout, the catalogue, the gripper
+    description and the AoA grid; the first one's metadata stands for the rest, with the
+    members of all. Closing series are kept only when every dataset has them."""
+    if not datasets:
+        raise DatasetError("no dataset to combine")
+    first = datasets[0].meta
+    for ds in datasets[1:]:
+        m = ds.meta
+        differs = [
+            what
+            for what, a, b in (
+                ("sensor layout", m.layout, first.layout),
+                ("catalogue", m.catalogue, first.catalogue),
+                ("gripper description", m.gripper, first.gripper),
+                ("AoA step", m.aoa_step_deg, first.aoa_step_deg),
+            )
+            if a != b
+        ]
+        if differs:
+            raise DatasetError(
+                f"cannot combine a {m.source.kind} dataset of set {m.target_set} with a "
+                f"{first.source.kind} dataset of set {first.target_set}: "
+                f"{', '.join(differs)} differ"
+            )
+    if len(datasets) == 1:
+        return datasets[0]
+    members = tuple(dict.fromkeys(m for ds in datasets for m in ds.meta.members))
+    series = (
+        None
+        if any(ds.series is None for ds in datasets)
+        else [s for ds in datasets for s in ds.series or ()]
+    )
+
+    def stacked(name: str) -> Any:
+        return np.concatenate([getattr(ds, name) for ds in datasets])
+
+    return Dataset(
+        meta=replace(first, members=members),
+        fsr=stacked("fsr"),
+        encoder_mm=stacked("encoder_mm"),
+        member=stacked("member"),
+        aoa_deg=stacked("aoa_deg"),
+        canonical_aoa_deg=stacked("canonical_aoa_deg"),
+        grasp=stacked("grasp"),
+        true_aoa_deg=stacked("true_aoa_deg"),
         series=series,
     )

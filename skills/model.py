@@ -14,6 +14,7 @@ import json
 import logging
 import warnings
 import zipfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 from sklearn.ensemble import RandomForestClassifier
 
-from trusstouch.skills.dataset import LABEL_SEPARATOR, Dataset, DatasetMeta
+from trusstouch.skills.dataset import LABEL_SEPARATOR, Dataset, DatasetMeta, combine
 from trusstouch.skills.errors import InputError
 from trusstouch.skills.files import atomic_path
 from trusstouch.skills.forest import ARRAYS, FlatForest, ForestFormatError
@@ -244,11 +245,19 @@ def calibrate_votes(oob_votes: NDArray[np.float64], y: NDArray[np.int64]) -> tup
 
 
 def train_model(
-    ds: Dataset, n_trees: int = 100, use_encoder: bool = True, seed: int = 0, n_jobs: int = -1
+    data: Dataset | Sequence[Dataset],
+    n_trees: int = 100,
+    use_encoder: bool = True,
+    seed: int = 0,
+    n_jobs: int = -1,
 ) -> TactileModel:
-    """Fit the recogniser's model on every grasp of ``ds`` (labels: member@AoA)."""
+    """Fit the recogniser's model on every grasp of ``data`` (labels: member@AoA): one
+    dataset, or several of one gripper and catalogue (real and simulated, say), each
+    recorded in the model's training metadata."""
     if n_trees < 1:
         raise InputError(f"the forest needs at least one tree, got {n_trees}")
+    parts = [data] if isinstance(data, Dataset) else list(data)
+    ds = combine(parts)
     X = ds.features(encoder=use_encoder)
     labels = ds.labels("pair")
     rf = RandomForestClassifier(
@@ -284,6 +293,15 @@ def train_model(
             "catalogue": meta.catalogue,
             "gripper": meta.gripper,
             "dataset_seed": meta.seed,
+            "datasets": [
+                {
+                    "source": d.meta.source.kind,
+                    "target_set": d.meta.target_set,
+                    "seed": d.meta.seed,
+                    "grasps": len(d),
+                }
+                for d in parts
+            ],
             "grasps": len(ds),
             "n_trees": n_trees,
             "random_state": seed,

@@ -70,13 +70,13 @@ def test_resume_after_interrupt(
     truncated.write_bytes(truncated.read_bytes()[: truncated.stat().st_size // 2])
     garbage.write_bytes(b"PAR1" + b"\0" * 100 + b"PAR1")
     pq.write_table(pq.read_table(emptied).slice(0, 0), emptied)
-    with caplog.at_level(logging.WARNING, logger="trusstouch.sim.collect"):
+    with caplog.at_level(logging.WARNING, logger="trusstouch.skills.collection_parts"):
         r = _set1(out)
     assert r.resumed_pairs == 2
     assert _rows(out) == _rows(reference)  # no duplicate, no lost grasp, same values
     damaged = [rec.getMessage() for rec in caplog.records]
     assert len(damaged) == 3
-    for part, why in ((truncated, "unreadable"), (garbage, "unreadable"), (emptied, "0 rows")):
+    for part, why in ((truncated, "unreadable"), (garbage, "unreadable"), (emptied, "grasps [0] neither stored nor skipped")):
         assert any(m.startswith(f"{part}: {why}") and "collecting" in m for m in damaged), damaged
     again = _set1(out)
     assert again.elapsed_s == 0.0  # already complete
