@@ -101,12 +101,65 @@ def build_parser() -> argparse.ArgumentParser:
         help="which simulated part (fixes the FSR part-to-part gains)",
     )
 
+    rig = sub.add_parser("rig", help="datasets from a real gripper on a rig").add_subparsers(
+        dest="command", required=True
+    )
+    p = rig.add_parser(
+        "collect",
+        help="grasp every (member, AoA) pair through the gripper protocol (resumable)",
+        description="The gripper is a zenoh driver (`serve gripper --serial`, or `serve sim`); "
+        "the AoA is set by a turntable over the rig protocol (--rig) or by hand (--prompt).",
+    )
+    p.set_defaults(func=_lazy("rig_commands", "collect_command"))
+    p.add_argument(
+        "--driver",
+        action="append",
+        required=True,
+        metavar="ENDPOINT",
+        help="the zenoh router the drivers are on, e.g. tcp/127.0.0.1:7447",
+    )
+    p.add_argument("--robot", default="robot", help="the gripper driver's robot name")
+    p.add_argument("--gripper-id", default="g0")
+    p.add_argument(
+        "--rig",
+        help="the turntable's name on zenoh (default: the robot's); "
+        "with --prompt, the rig's name recorded (default: hand-turned)",
+    )
+    p.add_argument(
+        "--prompt",
+        action="store_true",
+        help="a hand-turned rig: ask the operator to mount and turn each member",
+    )
+    p.add_argument("--set", required=True, dest="target_set", help="target set name, e.g. 3")
+    p.add_argument("--members", help="only these members of the set, comma-separated")
+    p.add_argument("--grasps-per-aoa", type=int, default=10)
+    p.add_argument("--out", type=Path, required=True, help="Parquet file to write")
+    _add_common(p, gripper=True)
+    p.add_argument("--gripper-serial", default="", help="the gripper part's serial number")
+    p.add_argument("--notes", default="", help="the operator's notes, kept in the metadata")
+    p.add_argument(
+        "--retries",
+        type=int,
+        default=3,
+        help="tries again of a faulty grasp before it is skipped (default: 3)",
+    )
+    p.add_argument("--grasp-timeout", type=float, default=30.0, help="seconds (default: 30)")
+    _add_tls(p)
+
     ds = sub.add_parser("dataset", help="tactile datasets").add_subparsers(
         dest="command", required=True
     )
     p = ds.add_parser("check", help="validate a dataset and summarise it")
     p.set_defaults(func=_lazy("dataset_commands", "check"))
     p.add_argument("dataset", type=Path)
+    p.add_argument(
+        "--against",
+        type=Path,
+        metavar="DATASET",
+        help="compare with another dataset of the set (a real one with a simulated one): "
+        "per-pad readings and summed reading against AoA, as a figure",
+    )
+    p.add_argument("--out-dir", type=Path, default=Path("."), help="where the figure goes")
     p = ds.add_parser("plots", help="summed FSR against AoA; averaged patterns side by side")
     p.set_defaults(func=_lazy("dataset_commands", "plots"))
     p.add_argument("dataset", type=Path)
@@ -149,7 +202,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=[0.10, 0.15, 0.18, 0.20, 0.25],
         help="thesis policy thresholds",
     )
-    p.add_argument("--no-closed-loop", action="store_true", help="offline replay only")
+    p.add_argument(
+        "--no-closed-loop",
+        action="store_true",
+        help="offline replay only (a dataset recorded on a rig has no closed loop: the "
+        "simulator cannot stand in for its gripper)",
+    )
     p.add_argument("--confidence", type=float, default=0.99)
     p.add_argument("--budget", type=int, default=8)
     p.add_argument("--seed", type=int, default=0)
@@ -165,6 +223,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--member", default="L50x50x5")
     p.add_argument("--aoa", type=float, default=0.0)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--rig", help="serve the rig protocol as this rig (default: the robot's name)")
+    p.add_argument(
+        "--faults",
+        action="append",
+        default=[],
+        metavar="KIND=P",
+        help="inject grasp faults with probability P: error (a fault reply), out_of_range, "
+        "nan (readings no client may trust); repeat for several",
+    )
     p.add_argument("--gui", action="store_true", help="open PyBullet's window (needs a display)")
     p.add_argument(
         "--real-time",
@@ -334,7 +401,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("train", help="train the recogniser's model (forest + Gaussian stats)")
     p.set_defaults(func=_lazy("dataset_commands", "train"))
-    p.add_argument("--dataset", type=Path, required=True)
+    p.add_argument(
+        "--dataset",
+        type=Path,
+        action="append",
+        required=True,
+        help="a dataset; repeat to train on several of one gripper (real and simulated)",
+    )
     p.add_argument("--out", type=Path, required=True, help="model file to write")
     p.add_argument("--trees", type=int, default=100)
     p.add_argument("--fsr-only", action="store_true", help="leave the encoder out of the inputs")

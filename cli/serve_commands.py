@@ -54,9 +54,30 @@ def _serve(
     return 0
 
 
+def faults(specs: list[str]) -> dict[str, float]:
+    """``KIND=P`` options as fault probabilities, each kind known and P in [0, 1]."""
+    from trusstouch.drivers.sim_node import FAULTS
+
+    out: dict[str, float] = {}
+    for spec in specs:
+        kind, _, p = spec.partition("=")
+        try:
+            prob = float(p)
+        except ValueError:
+            prob = float("nan")
+        if kind not in FAULTS or not 0.0 <= prob <= 1.0:
+            raise InputError(
+                f"--faults {spec!r}: expected KIND=P with KIND one of {list(FAULTS)} "
+                "and P a probability in [0, 1]"
+            )
+        out[kind] = prob
+    return out
+
+
 def serve_sim(args: argparse.Namespace) -> int:
     from trusstouch.drivers.sim_node import SimNode
 
+    injected = faults(args.faults)
     catalogue = load_catalogue()
     if args.mission is not None:
         world = [(m.member, m.aoa_deg) for m in load_mission(args.mission).world]
@@ -66,9 +87,18 @@ def serve_sim(args: argparse.Namespace) -> int:
     return _serve(
         args,
         lambda session: SimNode(
-            session, members, args.robot, args.gripper_id, args.seed, args.real_time, args.gui
+            session,
+            members,
+            args.robot,
+            args.gripper_id,
+            args.seed,
+            args.real_time,
+            args.gui,
+            rig=args.rig,
+            faults=injected,
         ),
-        f"{args.robot}/{args.gripper_id} (simulator, {len(members)} members)",
+        f"{args.robot}/{args.gripper_id} and rig {args.rig or args.robot} "
+        f"(simulator, {len(members)} members)",
     )
 
 

@@ -29,7 +29,7 @@ def recognition(args: argparse.Namespace) -> int:
         args.dataset,
         args.out_dir,
         taus=args.taus,
-        closed_loop=not args.no_closed_loop,
+        closed_loop=False if args.no_closed_loop else None,
         confidence=args.confidence,
         budget=args.budget,
         seed=args.seed,

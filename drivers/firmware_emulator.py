@@ -8,6 +8,7 @@ import os
 import pty
 import threading
 import tty
+from collections.abc import Callable
 
 import numpy as np
 
@@ -23,13 +24,23 @@ from trusstouch.skills.catalogue import Member
 
 
 class FirmwareEmulator:
-    """Owns a pty; the bridge opens ``port_name``. Faults: ``corrupt_next`` garbles the next
-    frame's checksum, ``silent`` stops answering (a dead microcontroller), and
+    """Owns a pty; the bridge opens ``port_name``. It grasps ``member`` at ``aoa_deg``, or,
+    given ``mounted``, whatever that says is in the gripper (a rig's member and AoA).
+    Faults: ``corrupt_next`` garbles the next frame's checksum (``corrupt_every``: every
+    n-th grasp's), ``silent`` stops answering (a dead microcontroller), and
     ``override["F"]`` (or ``"K"``, ``"E"``) is a body sent, with its checksum, instead of the
     next line of that kind (a broken firmware's frame or answer)."""
 
-    def __init__(self, member: Member, aoa_deg: float, seed: int = 0) -> None:
+    def __init__(
+        self,
+        member: Member,
+        aoa_deg: float,
+        seed: int = 0,
+        mounted: Callable[[], tuple[Member, float]] | None = None,
+        corrupt_every: int = 0,
+    ) -> None:
         self.member, self.aoa_deg, self.seed = member, aoa_deg, seed
+        self.mounted, self.corrupt_every = mounted, corrupt_every
         self.master, slave = pty.openpty()
         tty.setraw(slave)
         self.port_name = os.ttyname(slave)
@@ -56,10 +67,10 @@ class FirmwareEmulator:
             if self.holding:
                 self._send("E,state,already closed")
                 return
-            obs = self.world.grasp(
-                self.member, self.aoa_deg, np.random.SeedSequence([self.seed, self.grasps])
-            )
+            member, aoa = self.mounted() if self.mounted else (self.member, self.aoa_deg)
+            obs = self.world.grasp(member, aoa, np.random.SeedSequence([self.seed, self.grasps]))
             self.grasps += 1
+            self.corrupt_next |= self.corrupt_every > 0 and self.grasps % self.corrupt_every == 0
             self.holding = True
             self._send(observation_to_frame(obs))
         elif cmd == "R":

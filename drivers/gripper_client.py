@@ -20,6 +20,9 @@ from trusstouch.drivers.session import Closeable, TlsFiles, open_session
 from trusstouch.skills.gripper_interface import RequestState
 from trusstouch.skills.tactile import Observation
 
+LOST = "driver_lost"
+MALFORMED = "malformed_reply"
+
 
 class ZenohRequest:
     """One query in flight: ``alive()`` says whether its driver is still there,
@@ -39,9 +42,14 @@ class ZenohRequest:
         self.observation: Observation | None = None
         self.body: dict[str, Any] = {}
         self.error: str | None = None
+        self.code: str | None = None
+        """Why it failed, for a program: the node's error code, ``driver_lost`` or
+        ``malformed_reply``."""
 
-    def _finish(self, state: RequestState, error: str | None = None) -> RequestState:
-        self.state, self.error = state, error
+    def _finish(
+        self, state: RequestState, error: str | None = None, code: str | None = None
+    ) -> RequestState:
+        self.state, self.error, self.code = state, error, code
         return state
 
     def poll(self) -> RequestState:
@@ -50,18 +58,18 @@ class ZenohRequest:
         try:
             reply = self.replies.try_recv()
         except zenoh.ZError:  # the channel closed without a reply: timeout or no queryable
-            return self._finish(RequestState.FAILED, f"driver lost: no reply to {self.op}")
+            return self._finish(RequestState.FAILED, f"driver lost: no reply to {self.op}", LOST)
         if reply is None:
             if not self.alive():
-                return self._finish(RequestState.FAILED, f"driver lost during {self.op}")
+                return self._finish(RequestState.FAILED, f"driver lost during {self.op}", LOST)
             return RequestState.PENDING
         if reply.err is not None:
             try:
                 err = json.loads(reply.err.payload.to_string())
-                msg = f"{err['code']}: {err['message']}"
+                msg, code = f"{err['code']}: {err['message']}", str(err["code"])
             except (ValueError, KeyError, TypeError):
-                msg = "malformed error reply"
-            return self._finish(RequestState.FAILED, msg)
+                msg, code = "malformed error reply", MALFORMED
+            return self._finish(RequestState.FAILED, msg, code)
         try:
             body = json.loads(reply.ok.payload.to_string())
             if "observation" in body:
@@ -69,7 +77,9 @@ class ZenohRequest:
             self.on_reply(body)
             self.body = body
         except (ValueError, KeyError, TypeError, ProtocolError) as e:
-            return self._finish(RequestState.FAILED, f"malformed reply to {self.op}: {e}")
+            return self._finish(
+                RequestState.FAILED, f"malformed reply to {self.op}: {e}", MALFORMED
+            )
         return self._finish(RequestState.DONE)
 
     def wait(self, limit_s: float) -> RequestState:

@@ -68,6 +68,31 @@ def sim_world(op: str) -> str:
     return f"{world_requests()}/{op}"
 
 
+def rig(name: str) -> str:
+    """The prefix of a test rig's keys: the turntable that brings a member to an AoA."""
+    return f"{ROOT}/{name}/rig"
+
+
+def rig_requests(name: str) -> str:
+    """The prefix of a rig's requests."""
+    return f"{rig(name)}/request"
+
+
+def rig_request(name: str, op: str) -> str:
+    """A rig request queryable: op is mount, turn or status."""
+    return f"{rig_requests(name)}/{op}"
+
+
+def rig_state(name: str) -> str:
+    """The rig's state (member and AoA), published after every request it serves."""
+    return f"{rig(name)}/state"
+
+
+def rig_alive(name: str) -> str:
+    """The rig driver's liveliness token."""
+    return f"{rig(name)}/alive"
+
+
 def climber_requests(robot: str) -> str:
     """The prefix of a climbing robot's arm requests."""
     return f"{ROOT}/{robot}/climber/request"

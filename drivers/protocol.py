@@ -1,7 +1,9 @@
-"""The gripper, simulator, climber and designer protocols' payloads (JSON) and their models.
+"""The gripper, simulator, rig, climber and designer protocols' payloads (JSON) and their
+models.
 
 Requests are queries on ``.../gripper/<id>/request/<op>`` (``sim/world/<op>``,
-``<robot>/climber/request/<op>``, ``designer/request/<op>``); a reply carries
+``<rig>/rig/request/<op>``, ``<robot>/climber/request/<op>``, ``designer/request/<op>``);
+a reply carries
 ``{"ok": true, "state": {...}, ...}``, an error reply ``{"code": ..., "message": ...}``.
 Each operation's payload is a model validated by the schema layer (a design request is
 the designer's own), so that a refusal names the request, the key and the problem
@@ -108,6 +110,13 @@ class SetAoa(Payload):
     aoa_deg: Angle
 
 
+class Mount(Payload):
+    """Mount a catalogue member on the rig, turned to ``aoa_deg``."""
+
+    member: CatalogueName
+    aoa_deg: Angle
+
+
 class Move(Payload):
     """Move the free gripper to ``member`` at ``t`` (members are checked by the node's tower)."""
 
@@ -147,6 +156,11 @@ WORLD_REQUESTS: Mapping[str, type[Payload]] = {
     "set_aoa": SetAoa,
     "reset": NoArguments,
 }
+RIG_REQUESTS: Mapping[str, type[Payload]] = {
+    "mount": Mount,
+    "turn": SetAoa,
+    "status": NoArguments,
+}
 CLIMBER_REQUESTS: Mapping[str, type[Payload]] = {
     "move": Move,
     "shift": Shift,
@@ -162,6 +176,7 @@ DESIGNER_REQUESTS: Mapping[str, type[Payload] | None] = {
 }
 OPS = tuple(GRIPPER_REQUESTS)
 WORLD_OPS = tuple(WORLD_REQUESTS)
+RIG_OPS = tuple(RIG_REQUESTS)
 CLIMBER_OPS = tuple(CLIMBER_REQUESTS)
 DESIGNER_OPS = tuple(DESIGNER_REQUESTS)
 
@@ -206,6 +221,12 @@ def parse_world_request(op: str, payload: bytes | None) -> dict[str, Any]:
     return _parse(WORLD_REQUESTS, "world ", op, payload)
 
 
+def parse_rig_request(op: str, payload: bytes | None) -> dict[str, Any]:
+    """Validate a rig request: mount ``{"member", "aoa_deg"}``, turn ``{"aoa_deg"}``, status
+    ``{}`` (members are checked by the rig's catalogue)."""
+    return _parse(RIG_REQUESTS, "rig ", op, payload)
+
+
 def parse_climber_request(op: str, payload: bytes | None) -> dict[str, Any]:
     """Validate a climbing-robot request: move ``{"member", "t", "tolerance"?, "then"?}``,
     shift ``{"member", "t"}``, map ``{"member"}``, route ``{"goal", "avoid"?}``, reachable
@@ -245,6 +266,14 @@ class ClimberStateReply(Strict):
     root: Literal[0, 1]
     holding: tuple[StrictBool, StrictBool]
     secure: tuple[StrictBool, StrictBool]
+
+
+class RigStateReply(Strict):
+    """The ``state`` of a rig's reply: the member mounted (None before the first) and the
+    AoA it is turned to."""
+
+    member: StrictStr | None
+    aoa_deg: StrictFloat
 
 
 class ObservationPayload(Strict):

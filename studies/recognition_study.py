@@ -189,7 +189,7 @@ def run_recognition_study(
     out_dir: Path,
     taus: Sequence[float] = DEFAULT_TAUS,
     train_fraction: float = 0.7,
-    closed_loop: bool = True,
+    closed_loop: bool | None = None,
     confidence: float = 0.99,
     budget: int = 8,
     seed: int = 0,
@@ -199,8 +199,17 @@ def run_recognition_study(
     stride: int = 1,
 ) -> dict[str, Any]:
     """Train on part of each pair's grasps, then recognise from every starting pair (every
-    ``stride``-th one, for quick runs)."""
+    ``stride``-th one, for quick runs): offline, replaying held-out grasps, and in closed
+    loop, grasping in the simulator (by default only for a simulated dataset: the
+    simulator cannot stand in for a real gripper)."""
     ds = load_dataset(dataset)
+    if closed_loop is None:
+        closed_loop = ds.meta.simulated
+    elif closed_loop and not ds.meta.simulated:
+        raise InputError(
+            f"{dataset} was recorded on a rig: its closed loop needs that gripper, which the "
+            "simulator cannot stand in for; replay it (--no-closed-loop)"
+        )
     catalogue = load_catalogue()
     if ds.meta.catalogue["sha256"] != catalogue.sha256:
         raise InputError(f"{dataset} was collected with another catalogue than the packaged one")
