@@ -2,8 +2,9 @@
 ``set_defaults(func=...)``).
 
 The project's own input errors (:class:`~trusstouch.skills.errors.InputError`, and a file
-that is not there) end with exit status 2 and one line saying what is wrong; any other
-exception is a bug and keeps its traceback. An interrupted long job says how to resume it.
+that is not there) end with exit status 2 and one line saying what is wrong, a zenoh router
+or driver that is not there with status 1 and one line; any other exception is a bug and
+keeps its traceback. An interrupted long job says how to resume it.
 """
 
 from __future__ import annotations
@@ -450,6 +451,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (InputError, FileNotFoundError, IsADirectoryError, NotADirectoryError) as e:
         print(f"trusstouch: error: {e}", file=sys.stderr)
         return 2
+    except ConnectionError as e:  # a router or driver that is not there
+        print(f"trusstouch: error: {e}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("trusstouch: interrupted", file=sys.stderr)
         return 130

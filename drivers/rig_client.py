@@ -14,7 +14,7 @@ from trusstouch.drivers.gripper_client import LOST, ZenohRequest
 from trusstouch.drivers.protocol import RigStateReply
 from trusstouch.skills.catalogue import Member, wrap_aoa
 from trusstouch.skills.gripper_interface import RequestState
-from trusstouch.skills.rig_interface import AoaMode, PairSkipped
+from trusstouch.skills.rig_interface import AoaMode, CollectionStopped, PairSkipped
 from trusstouch.skills.schema import validate_data
 
 TURN_TIMEOUT_S = 60.0
@@ -49,7 +49,9 @@ class ZenohRig:
         if req.wait(self.timeout_s + 1.0) is not RequestState.DONE:
             if req.code in (LOST, None):
                 raise RigUnavailable(f"rig {self.name}: {op}: {req.error or 'no reply'}")
-            raise PairSkipped(f"rig {self.name} refused {op}: {req.error}")
+            if req.code == "bad_value":  # this pair cannot be mounted (a member it lacks)
+                raise PairSkipped(f"rig {self.name} refused {op}: {req.error}")
+            raise CollectionStopped(f"rig {self.name} refused {op}: {req.error}")
 
         def malformed(problems: list[str]) -> RigUnavailable:
             return RigUnavailable(f"rig {self.name}: {op}: {'; '.join(problems)}")

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from trusstouch.drivers.gripper_client import LOST, ZenohGripper, ZenohRequest
+from trusstouch.drivers.gripper_client import LOST, MALFORMED, ZenohGripper, ZenohRequest
 from trusstouch.sim.gripper_description import GripperDescription
 from trusstouch.skills.catalogue import Catalogue, Member, TargetSet
 from trusstouch.skills.collection_parts import PartStore
@@ -111,6 +111,8 @@ class _Grasper:
         req = self._wait("grasp", self.gripper.grasp)
         took = time.monotonic() - t0
         try:
+            if req.code == MALFORMED:
+                return None, f"readings failed validation: {req.error}", took
             if req.state is not RequestState.DONE:
                 return None, f"the node reported {req.error}", took
             if req.observation is None:
@@ -173,6 +175,7 @@ def rig_collect(
     )
     skipped_now = 0
     try:
+        grasper.release()  # a collection killed mid-grasp may have left it closed
         for member, aoa in todo:
             skipped: list[Skipped] = []
             rows: list[Observation] = []

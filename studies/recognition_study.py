@@ -227,7 +227,8 @@ def run_recognition_study(
             raise InputError(f"{dataset} was collected with another gripper than gripper #6")
     replay = Replay.of(model, ds.subset(ds.grasp >= n_train))
     target = catalogue.target_set(ds.meta.target_set)
-    starts = [(m.id, a) for m, a in target.pairs()][::stride]
+    held = set(replay.rows)
+    starts = [(m.id, a) for m, a in target.pairs() if _key(m.id, a) in held][::stride]
     chunks = [starts[i::4] for i in range(4)]
     specs = policy_specs(taus)
     modes = ["replay", "closed_loop"] if closed_loop else ["replay"]

@@ -12,10 +12,12 @@ from trusstouch.drivers.protocol import (
     MAX_PAYLOAD_BYTES,
     MAX_SHIFT_DEG,
     OPS,
+    RIG_OPS,
     WORLD_OPS,
     ProtocolError,
     parse_climber_request,
     parse_request,
+    parse_rig_request,
 )
 
 DOC = (Path(__file__).resolve().parents[1] / "docs" / "protocol.md").read_text()
@@ -33,6 +35,8 @@ def test_every_key_of_the_code_is_documented() -> None:
         keys.skill_alive("<robot>"),
     }
     code |= {keys.sim_world(op) for op in WORLD_OPS}
+    code |= {keys.rig_request("<rig>", op) for op in RIG_OPS}
+    code |= {keys.rig_state("<rig>"), keys.rig_alive("<rig>")}
     code |= {keys.climber_request("<robot>", op) for op in CLIMBER_OPS}
     code |= {keys.designer_request(op) for op in DESIGNER_OPS}
     code |= {keys.designer_progress("<job>"), keys.designer_alive()}
@@ -57,8 +61,13 @@ def test_error_codes_and_limits_match() -> None:
             parse_climber_request(op, payload)
         except ProtocolError as e:
             raised.add(e.code)
+    for op, payload in [("spin", b""), ("mount", b'{"member": "L50x50x5"}')]:
+        try:
+            parse_rig_request(op, payload)
+        except ProtocolError as e:
+            raised.add(e.code)
     assert raised <= table
-    assert {"state", "internal"} <= table
+    assert {"state", "internal", "fault"} <= table
     assert str(MAX_PAYLOAD_BYTES) in DOC
     assert f"±{MAX_SHIFT_DEG:.0f}" in DOC
 
