@@ -45,7 +45,10 @@ def _compare(ds: Dataset, path: Path, against: Path, out_dir: Path) -> None:
     print(f"{figure}: {path.name} against {against.name}, {len(c.members)} members in common")
     for p in c.pads:
         print(f"  pad {p.pad:12s} mean {p.mean_a:7.1f} against {p.mean_b:7.1f}, KS {p.ks:.2f}")
-    print(f"  summed reading against AoA: mean gap {100 * c.summed_gap:.1f} %")
+    print(
+        f"  summed reading against AoA: mean gap {100 * c.summed_gap:.1f} % "
+        f"({100 * c.scatter_gap:.1f} % expected from grasp-to-grasp scatter alone)"
+    )
 
 
 def plots(args: argparse.Namespace) -> int:

@@ -32,6 +32,10 @@ class Comparison:
     summed_gap: float
     """Mean |difference| of the mean summed reading over the (member, AoA) pairs both
     hold, as a fraction of the second dataset's mean summed reading."""
+    scatter_gap: float
+    """The gap two datasets of the same gripper would show from grasp-to-grasp scatter
+    alone, with these numbers of grasps: E|mean_a - mean_b| = sqrt(2/pi) *
+    sqrt(var_a/n_a + var_b/n_b) for normal scatter, on the same scale."""
 
 
 def _label(ds: Dataset) -> str:
@@ -40,12 +44,19 @@ def _label(ds: Dataset) -> str:
     return f"{kind} (set {ds.meta.target_set}, {len(ds)} grasps)"
 
 
-def _summed(ds: Dataset, member: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _summed(ds: Dataset, member: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """AoAs of ``member``, and at each the mean, standard deviation and number of grasps
+    of the summed reading."""
     total = ds.fsr.astype(np.float64).sum(axis=1)
     sel = ds.member == member
     aoas = np.unique(ds.aoa_deg[sel])
     rows = [total[sel & (ds.aoa_deg == a)] for a in aoas]
-    return aoas, np.array([r.mean() for r in rows]), np.array([r.std() for r in rows])
+    return (
+        aoas,
+        np.array([r.mean() for r in rows]),
+        np.array([r.std(ddof=1) if len(r) > 1 else 0.0 for r in rows]),
+        np.array([len(r) for r in rows]),
+    )
 
 
 def _common(ds: Dataset, members: list[str]) -> np.ndarray:
@@ -74,15 +85,20 @@ def compare(a: Dataset, b: Dataset) -> Comparison:
         for i, name in enumerate(a.meta.layout.fsr_names)
     ]
     gaps: list[float] = []
+    floor: list[float] = []
     scale: list[float] = []
     for m in members:
-        aoa_a, mu_a, _ = _summed(a, m)
-        aoa_b, mu_b, _ = _summed(b, m)
+        aoa_a, mu_a, sd_a, n_a = _summed(a, m)
+        aoa_b, mu_b, sd_b, n_b = _summed(b, m)
         _, ia, ib = np.intersect1d(aoa_a, aoa_b, return_indices=True)
         gaps.extend(np.abs(mu_a[ia] - mu_b[ib]))
+        var = sd_a[ia] ** 2 / n_a[ia] + sd_b[ib] ** 2 / n_b[ib]
+        floor.extend(np.sqrt(2.0 / np.pi) * np.sqrt(var))
         scale.extend(mu_b[ib])
-    summed_gap = float(np.mean(gaps)) / max(float(np.mean(scale)), 1e-9) if gaps else float("nan")
-    return Comparison(pads, members, summed_gap)
+    if not gaps:
+        raise DatasetError("the datasets have no (member, AoA) pair in common")
+    norm = max(float(np.mean(scale)), 1e-9)
+    return Comparison(pads, members, float(np.mean(gaps)) / norm, float(np.mean(floor)) / norm)
 
 
 def comparison_figure(a: Dataset, b: Dataset, c: Comparison, path: str | Path) -> Path:
@@ -119,7 +135,7 @@ def comparison_figure(a: Dataset, b: Dataset, c: Comparison, path: str | Path) -
     for k, m in enumerate(c.members):
         ax = fig.add_subplot(grid[1 + k // cols, k % cols])
         for ds, style, colour in ((a, "-", "tab:red"), (b, "--", "tab:blue")):
-            aoas, mu, sd = _summed(ds, m)
+            aoas, mu, sd, _ = _summed(ds, m)
             ax.plot(aoas, mu, style, color=colour, marker=".", label=_label(ds))
             ax.fill_between(aoas, mu - sd, mu + sd, color=colour, alpha=0.12)
         ax.set_title(m, fontsize=9)

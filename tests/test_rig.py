@@ -346,8 +346,10 @@ def test_dataset_check_compares_a_rig_dataset_with_a_simulated_one(
     assert "recorded on rig 'bench' (turntable) with gripper serial 'G6-0042'" in printed
     assert "2 members in common" in printed
     assert printed.count(" KS ") == 12
-    gap = float(re.search(r"mean gap ([\d.]+) %", printed).group(1))  # type: ignore[union-attr]
-    assert 0.0 < gap < 50.0  # the same simulator, other grasps: close, not equal
+    found = re.search(r"mean gap ([\d.]+) % \(([\d.]+) % expected from grasp-to", printed)
+    assert found is not None
+    gap, scatter = float(found.group(1)), float(found.group(2))
+    assert 0.0 < gap < 2 * scatter  # the same simulator: no more apart than scatter makes it
     figure = tmp_path / f"{rig_dataset.stem}_vs_{small.stem}.png"
     assert Image.open(figure).size[0] > 600
 
