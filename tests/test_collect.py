@@ -76,7 +76,11 @@ def test_resume_after_interrupt(
     assert _rows(out) == _rows(reference)  # no duplicate, no lost grasp, same values
     damaged = [rec.getMessage() for rec in caplog.records]
     assert len(damaged) == 3
-    for part, why in ((truncated, "unreadable"), (garbage, "unreadable"), (emptied, "grasps [0] neither stored nor skipped")):
+    for part, why in (
+        (truncated, "unreadable"),
+        (garbage, "unreadable"),
+        (emptied, "grasps [0] neither stored nor skipped"),
+    ):
         assert any(m.startswith(f"{part}: {why}") and "collecting" in m for m in damaged), damaged
     again = _set1(out)
     assert again.elapsed_s == 0.0  # already complete
