@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 
 from trusstouch.cli.serve_commands import tls_files
+from trusstouch.cli.sim_commands import stopped
 from trusstouch.drivers.gripper_client import ZenohGripper
 from trusstouch.drivers.operator_rig import OperatorRig
 from trusstouch.drivers.rig_client import ZenohRig
@@ -61,18 +61,10 @@ def collect_command(args: argparse.Namespace) -> int:
                 grasp_timeout_s=args.grasp_timeout,
             )
         except (CollectionStopped, ConnectionError) as e:
-            print(
-                f"trusstouch: stopped: {e}; finished pairs are kept in {parts}: "
-                "rerun the same command to resume",
-                file=sys.stderr,
-            )
+            stopped(parts, f"stopped: {e}")
             return 1
         except KeyboardInterrupt:
-            print(
-                f"trusstouch: interrupted; finished pairs are kept in {parts}: "
-                "rerun the same command to resume",
-                file=sys.stderr,
-            )
+            stopped(parts, "interrupted")
             return 130
     if r.elapsed_s == 0.0:
         print(f"{r.path}: already complete ({r.stored} grasps)")

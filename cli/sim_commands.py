@@ -22,6 +22,15 @@ def show_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def stopped(parts: str, why: str) -> None:
+    """Say that a collection stopped, and how to resume it."""
+    print(
+        f"trusstouch: {why}; finished pairs are kept in {parts}: "
+        "rerun the same command to resume",
+        file=sys.stderr,
+    )
+
+
 def collect_command(args: argparse.Namespace) -> int:
     catalogue = load_catalogue(args.catalogue)
     target = catalogue.target_set(args.target_set)
@@ -40,11 +49,7 @@ def collect_command(args: argparse.Namespace) -> int:
             scheduler=args.scheduler,
         )
     except KeyboardInterrupt:
-        print(
-            f"trusstouch: interrupted; finished pairs are kept in {parts}: "
-            "rerun the same command to resume",
-            file=sys.stderr,
-        )
+        stopped(parts, "interrupted")
         return 130
     if r.elapsed_s == 0.0:
         print(f"{r.path}: already complete ({r.grasps} grasps)")
