@@ -25,8 +25,7 @@ def show_command(args: argparse.Namespace) -> int:
 def stopped(parts: str, why: str) -> None:
     """Say that a collection stopped, and how to resume it."""
     print(
-        f"trusstouch: {why}; finished pairs are kept in {parts}: "
-        "rerun the same command to resume",
+        f"trusstouch: {why}; finished pairs are kept in {parts}: rerun the same command to resume",
         file=sys.stderr,
     )
 
