@@ -101,6 +101,15 @@ def build_parser() -> argparse.ArgumentParser:
         default=1,
         help="which simulated part (fixes the FSR part-to-part gains)",
     )
+    p.add_argument(
+        "--load-test",
+        action="store_true",
+        help="load-test every grasp with the robot hanging on it (columns load_margin, "
+        "load_slip_mm, load_rotation_deg)",
+    )
+    p.add_argument(
+        "--payload-kg", type=float, help="the robot's payload in the load test (default 0.3)"
+    )
 
     rig = sub.add_parser("rig", help="datasets from a real gripper on a rig").add_subparsers(
         dest="command", required=True

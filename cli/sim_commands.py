@@ -8,6 +8,7 @@ import sys
 from trusstouch.sim.collect import collect
 from trusstouch.sim.grasp import GraspWorld, SimSettings
 from trusstouch.sim.gripper_description import load_gripper
+from trusstouch.sim.holding import RobotMass
 from trusstouch.skills.catalogue import load_catalogue
 
 
@@ -33,7 +34,12 @@ def stopped(parts: str, why: str) -> None:
 def collect_command(args: argparse.Namespace) -> int:
     catalogue = load_catalogue(args.catalogue)
     target = catalogue.target_set(args.target_set)
-    settings = SimSettings(gripper_serial=args.gripper_serial, record_series=args.series)
+    settings = SimSettings(
+        gripper_serial=args.gripper_serial,
+        record_series=args.series,
+        load_test=args.load_test,
+        robot=RobotMass() if args.payload_kg is None else RobotMass(payload_kg=args.payload_kg),
+    )
     parts = f"{args.out}.parts"
     try:
         r = collect(

@@ -19,6 +19,7 @@ from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 
 from trusstouch.reports.figures import new_figure, save_figure
+from trusstouch.reports.holding import holding, holding_map, holding_section
 from trusstouch.reports.html import Section, write_report
 from trusstouch.skills.catalogue import Catalogue, aoa_difference
 from trusstouch.skills.dataset import LABEL_SEPARATOR, Dataset
@@ -134,21 +135,23 @@ def realism_report(
         ("pair errors at a symmetric AoA of the right member", fig.errors_symmetric_aoa),
         ("pair errors within 20 deg of the right member's AoA", fig.errors_near_aoa),
     ]
-    write_report(
-        out / "realism.html",
-        f"Realism of set {ds.meta.target_set}",
-        [
-            Section(
-                "Single-grasp separability",
-                [
-                    Markup(
-                        "{} grasps, {} (member, AoA) classes, {} grasps each; k-NN (k = 5,"
-                        " standardised inputs), {}-fold stratified cross-validation. {}"
-                    ).format(len(ds), len(np.unique(y)), ds.meta.grasps_per_aoa, folds, verdict)
-                ],
-                [(("figure", "value"), rows)],
-                ["member_confusion.png"],
-            )
-        ],
-    )
+    sections = [
+        Section(
+            "Single-grasp separability",
+            [
+                Markup(
+                    "{} grasps, {} (member, AoA) classes, {} grasps each; k-NN (k = 5,"
+                    " standardised inputs), {}-fold stratified cross-validation. {}"
+                ).format(len(ds), len(np.unique(y)), ds.meta.grasps_per_aoa, folds, verdict)
+            ],
+            [(("figure", "value"), rows)],
+            ["member_confusion.png"],
+        )
+    ]
+    if ds.load is not None:  # collected with --load-test: the rule against the physics
+        h = holding(ds)
+        holding_map(h, out / "holding_map.png")
+        write_text_atomic(out / "holding.json", json.dumps(h.as_dict(), indent=2))
+        sections.append(holding_section(h, "holding_map.png"))
+    write_report(out / "realism.html", f"Realism of set {ds.meta.target_set}", sections)
     return fig

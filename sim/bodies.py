@@ -155,6 +155,17 @@ PAD_RGBA = [0.95, 0.75, 0.1, 1.0]
 PALM_RGBA = [0.3, 0.3, 0.32, 1.0]
 
 
+def pin_palm(client: int, body: int) -> int:
+    """Fix the gripper's palm where it is: the robot's wrist holding it."""
+    where, turn = pb.getBasePositionAndOrientation(body, physicsClientId=client)
+    return int(
+        pb.createConstraint(
+            body, -1, -1, -1, pb.JOINT_FIXED, [0, 0, 0], [0, 0, 0], where,
+            childFrameOrientation=turn, physicsClientId=client,
+        )
+    )  # fmt: skip
+
+
 def create_gripper_body(client: int, g: GripperDescription) -> GripperBody:
     """Build the fixed-base gripper: palm, two compliant finger chains and FSR pad links."""
     f, pads = g.fingers, g.pads
@@ -252,9 +263,7 @@ def create_gripper_body(client: int, g: GripperDescription) -> GripperBody:
         flags=pb.URDF_USE_SELF_COLLISION | pb.URDF_USE_SELF_COLLISION_EXCLUDE_ALL_PARENTS,
         physicsClientId=client,
     )
-    pin = pb.createConstraint(
-        body, -1, -1, -1, pb.JOINT_FIXED, [0, 0, 0], [0, 0, 0], [0, 0, 0], physicsClientId=client
-    )
+    pin = pin_palm(client, body)
     c = g.contact
     for link in range(-1, n):
         pb.changeDynamics(
@@ -271,7 +280,7 @@ def create_gripper_body(client: int, g: GripperDescription) -> GripperBody:
         pb.changeDynamics(body, j, linearDamping=0.0, angularDamping=0.0, physicsClientId=client)
     return GripperBody(
         body=int(body),
-        pin=int(pin),
+        pin=pin,
         base_joints=(base_joints[0], base_joints[1]),
         spring_joints=tuple(spring_joints),
         pad_links=tuple(pad_link[name] for name in g.pad_names),

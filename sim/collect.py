@@ -53,7 +53,12 @@ def grasp_pair(
     ]
     canonical = [member.canonical_aoa(aoa_deg)] * grasps
     return table_from_observations(
-        obs, layout_of(gripper), canonical, list(range(grasps)), settings.record_series
+        obs,
+        layout_of(gripper),
+        canonical,
+        list(range(grasps)),
+        settings.record_series,
+        settings.load_test,
     )
 
 
@@ -113,7 +118,7 @@ def collect(
     meta = collection_meta(catalogue, target, gripper, settings, grasps_per_aoa, seed)
     pairs = list(target.pairs())
     t0 = time.perf_counter()
-    store = PartStore(out, meta, settings.record_series)
+    store = PartStore(out, meta, settings.record_series, settings.load_test)
     if store.complete:
         return CollectionResult(
             store.out, len(pairs) * grasps_per_aoa, len(pairs), len(pairs), 0.0, 0.0

@@ -9,7 +9,7 @@ AoA and seed: no state leaks from one grasp to the next, whatever ran before.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 import pybullet as pb
@@ -21,9 +21,20 @@ from trusstouch.sim.bodies import (
     MemberMesh,
     create_gripper_body,
     create_member_body,
+    pin_palm,
 )
 from trusstouch.sim.fsr import FsrModel, FsrParams
 from trusstouch.sim.gripper_description import GripperDescription
+from trusstouch.sim.holding import (
+    RAMP_S,
+    RAMP_TO,
+    Carriage,
+    HangLoad,
+    HoldResult,
+    RobotMass,
+    reference_load,
+)
+from trusstouch.sim.holding import SETTLE_S as HOLD_SETTLE_S
 from trusstouch.skills.catalogue import Member
 from trusstouch.skills.sections import Section
 from trusstouch.skills.tactile import Observation
@@ -71,14 +82,20 @@ class SimSettings:
     gripper_serial: int = 1
     """Which simulated part of this gripper design: fixes the FSR part-to-part gains."""
     record_series: bool = False
+    load_test: bool = False
+    """Load-test every grasp with the robot's reference load (``sim.holding``)."""
+    robot: RobotMass = field(default_factory=RobotMass)
 
     def as_dict(self) -> dict[str, object]:
-        return {
+        d: dict[str, object] = {
             "jitter": self.jitter.as_dict(),
             "fsr": self.fsr.as_dict(),
             "gripper_serial": self.gripper_serial,
             "record_series": self.record_series,
         }
+        if self.load_test:  # recorded only when on: datasets without it keep their settings
+            d.update(load_test=True, robot=asdict(self.robot))
+        return d
 
 
 def approach_offset_mm(section: Section, lateral_mm: float, palm_half_width_mm: float) -> float:
@@ -267,6 +284,9 @@ class GraspWorld:
         fsr = self.fsr.read(forces, peak, SETTLE_S, rng)
         enc_noise = rng.normal(0.0, 0.05, 3)  # encoder resolution ~0.1 mm
         encoder = np.array([stroke_contact, stroke_stall, stroke_final]) + enc_noise
+        hold = (
+            self.load_test(reference_load(self.settings.robot)) if self.settings.load_test else None
+        )
         return Observation(
             fsr=fsr,
             encoder_mm=np.nan_to_num(encoder, nan=a.stroke).astype(np.float32),
@@ -278,7 +298,80 @@ class GraspWorld:
             force_n=forces.astype(np.float32),
             sim_time_s=float(sim_s),
             series=np.asarray(series, dtype=np.float32) if series else None,
+            load_margin=None if hold is None else hold.margin,
+            load_slip_mm=None if hold is None else hold.slip_mm,
+            load_rotation_deg=None if hold is None else hold.rotation_deg,
+            load_pad_drop=None if hold is None else hold.pad_drop,
+            load_pad_shift=None if hold is None else hold.pad_shift,
+            load_stroke_change_mm=None if hold is None else hold.stroke_change_mm,
         )
+
+    def load_test(self, load: HangLoad) -> HoldResult:
+        """Load the grasp :meth:`grasp` just made as the robot hanging on it would, ramped
+        to ``RAMP_TO`` times ``load`` (:mod:`sim.holding`); the gripper is pinned again
+        after, where the test left it (the next grasp builds a new one)."""
+        cl, palm = self.client, self.body.body
+        limits = self.gripper.holding
+        axis_point, _ = pb.getBasePositionAndOrientation(self._member_body, physicsClientId=cl)
+        pb.removeConstraint(self.body.pin, physicsClientId=cl)
+        carriage = Carriage(cl, palm, np.asarray(axis_point))
+        try:
+            for _ in range(round(HOLD_SETTLE_S / TIME_STEP_S)):
+                pb.stepSimulation(physicsClientId=cl)
+            z0, turn0 = self._palm_slide_turn()
+            pads0, stroke0 = self._pad_forces(), self._stroke_mm()
+            settle = (abs(z0) * 1000.0, abs(np.rad2deg(turn0)))
+            margin, at_full = 0.0, settle  # until the load starts: how it settled
+            pads1, stroke1 = pads0, stroke0  # the pads and encoder at the full load
+            n = round(RAMP_S / TIME_STEP_S)
+            if settle[1] <= limits.max_settle_deg:
+                for k in range(1, n + 1):
+                    f = RAMP_TO * k / n
+                    where, _ = pb.getBasePositionAndOrientation(palm, physicsClientId=cl)
+                    pb.applyExternalForce(
+                        palm, -1, [0, 0, f * load.axial_n], where, pb.WORLD_FRAME,
+                        physicsClientId=cl,
+                    )  # fmt: skip
+                    pb.applyExternalTorque(
+                        palm, -1, [0, 0, f * load.torque_nm], pb.WORLD_FRAME, physicsClientId=cl
+                    )
+                    pb.stepSimulation(physicsClientId=cl)
+                    z, turn = self._palm_slide_turn()
+                    slip, rot = abs(z - z0) * 1000.0, abs(np.rad2deg(turn - turn0))
+                    within = slip <= limits.max_slip_mm and rot <= limits.max_rotation_deg
+                    if f <= 1.0:
+                        at_full = (slip, rot)
+                        pads1, stroke1 = self._pad_forces(), self._stroke_mm()
+                    if not within:
+                        break
+                    margin = f
+        finally:
+            carriage.remove()
+            self.body = replace(self.body, pin=pin_palm(cl, palm))
+        held = margin >= 1.0
+        if settle[1] > limits.max_settle_deg:
+            reason = f"turned {settle[1]:.1f} deg on the member when the wrist let go"
+        elif held:
+            reason = f"held {margin:.2f} of the load"
+        else:
+            reason = f"slipped at {margin:.2f} of the load"
+        return HoldResult(
+            held=held,
+            margin=margin,
+            slip_mm=float(at_full[0]),
+            rotation_deg=float(at_full[1]),
+            settle_mm=settle[0],
+            settle_deg=settle[1],
+            pad_drop=1.0 - float(pads1.sum()) / max(float(pads0.sum()), 1e-9),
+            pad_shift=float(np.abs(pads1 - pads0).max()) / max(float(pads0.sum()), 1e-9),
+            stroke_change_mm=stroke1 - stroke0,
+            reason=reason,
+        )
+
+    def _palm_slide_turn(self) -> tuple[float, float]:
+        """The palm's position along the member axis (m) and its turn about it (rad)."""
+        pos, q = pb.getBasePositionAndOrientation(self.body.body, physicsClientId=self.client)
+        return float(pos[2]), float(2.0 * np.arctan2(q[2], q[3]))
 
     def _stroke_mm(self) -> float:
         """The encoder: actuator stroke from the mean finger-base angle."""

@@ -8,7 +8,7 @@ The default file describes the thesis's gripper #6; the topology designer writes
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -77,6 +77,17 @@ class Contact:
 
 
 @dataclass(frozen=True)
+class Holding:
+    """When a grasp holds the robot in the load test: the palm slips less than
+    ``max_slip_mm`` along the member and turns less than ``max_rotation_deg`` about it
+    under the full load, having turned at most ``max_settle_deg`` when the wrist let go."""
+
+    max_slip_mm: float = 3.0
+    max_rotation_deg: float = 8.0
+    max_settle_deg: float = 10.0
+
+
+@dataclass(frozen=True)
 class GripperDescription:
     """A validated gripper description (millimetres, degrees, newtons)."""
 
@@ -88,6 +99,7 @@ class GripperDescription:
     pads: Pads
     contact: Contact
     sha256: str
+    holding: Holding = field(default_factory=Holding)
 
     @property
     def pad_names(self) -> tuple[str, ...]:
@@ -157,6 +169,14 @@ class ContactSpec(Strict):
     friction: NonNegative
 
 
+class HoldingSpec(Strict):
+    """The load test's limits (mm, degrees): beyond them the grasp slid or turned."""
+
+    max_slip_mm: Positive = Holding.max_slip_mm
+    max_rotation_deg: Positive = Holding.max_rotation_deg
+    max_settle_deg: Positive = Holding.max_settle_deg
+
+
 class GripperFile(Strict):
     """A gripper description file; pads must sit on the palm and on links that exist."""
 
@@ -170,6 +190,7 @@ class GripperFile(Strict):
     actuator: ActuatorSpec
     pads: PadsSpec
     contact: ContactSpec
+    holding: HoldingSpec = Field(default_factory=HoldingSpec)
 
     @field_validator("id")
     @classmethod
@@ -213,6 +234,7 @@ class GripperFile(Strict):
             pads=Pads(**self.pads.model_dump()),
             contact=Contact(**self.contact.model_dump()),
             sha256=sha256,
+            holding=Holding(**self.holding.model_dump()),
         )
 
 

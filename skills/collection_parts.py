@@ -49,10 +49,12 @@ class PartStore:
     ``out`` is already there, from the same source; one from another is refused, as is an
     interrupted collection with other metadata."""
 
-    def __init__(self, out: str | Path, meta: DatasetMeta, with_series: bool) -> None:
+    def __init__(
+        self, out: str | Path, meta: DatasetMeta, with_series: bool, with_load: bool = False
+    ) -> None:
         self.out, self.meta = Path(out), meta
         self.parts = self.out.with_name(self.out.name + ".parts")
-        self.schema = schema(meta.layout, with_series)
+        self.schema = schema(meta.layout, with_series, with_load)
         self.complete = False
         if self.out.exists():
             if not read_meta(self.out).same_source(meta):

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Annotated, Any, Literal, get_args
 
@@ -230,10 +230,23 @@ TRUTH_COLUMNS: dict[str, pa.DataType] = {
 }
 
 
-def schema(layout: SensorLayout, with_series: bool) -> pa.Schema:
+LOAD_COLUMNS: dict[str, pa.DataType] = {
+    "load_margin": pa.float32(),
+    "load_slip_mm": pa.float32(),
+    "load_rotation_deg": pa.float32(),
+    "load_pad_drop": pa.float32(),
+    "load_pad_shift": pa.float32(),
+    "load_stroke_change_mm": pa.float32(),
+}
+"""A simulated grasp's load test (``sim collect --load-test``): see Observation."""
+
+
+def schema(layout: SensorLayout, with_series: bool, with_load: bool = False) -> pa.Schema:
     fields = [pa.field(k, t) for k, t in TRUTH_COLUMNS.items()]
     fields += [pa.field(c, pa.int16()) for c in fsr_columns(layout)]
     fields += [pa.field(c, pa.float32()) for c in layout.encoder_names]
+    if with_load:
+        fields += [pa.field(k, t) for k, t in LOAD_COLUMNS.items()]
     if with_series:
         fields.append(pa.field("series", pa.list_(pa.float32())))
     return pa.schema(fields)
@@ -245,8 +258,10 @@ def table_from_observations(
     canonical_aoa_deg: Sequence[float],
     grasps: Sequence[int],
     with_series: bool,
+    with_load: bool = False,
 ) -> pa.Table:
-    """Rows for simulated grasps (every truth field must be set)."""
+    """Rows for simulated grasps (every truth field must be set, and with ``with_load``
+    every load test's)."""
     cols: dict[str, Any] = {
         "member": [o.member for o in observations],
         "aoa_deg": [o.aoa_deg for o in observations],
@@ -263,11 +278,29 @@ def table_from_observations(
     enc = np.array([o.encoder_mm for o in observations], dtype=np.float32)
     for i, c in enumerate(layout.encoder_names):
         cols[c] = enc.reshape(-1, len(layout.encoder_names))[:, i]
+    if with_load:
+        for name in LOAD_COLUMNS:
+            cols[name] = [getattr(o, name) for o in observations]
     if with_series:
         cols["series"] = [
             [] if o.series is None else o.series.ravel().tolist() for o in observations
         ]
-    return pa.table(cols, schema=schema(layout, with_series))
+    return pa.table(cols, schema=schema(layout, with_series, with_load))
+
+
+@dataclass(frozen=True)
+class LoadTests:
+    """The load tests of a dataset's grasps, one value a row (see Observation)."""
+
+    margin: NDArray[np.float32]
+    slip_mm: NDArray[np.float32]
+    rotation_deg: NDArray[np.float32]
+    pad_drop: NDArray[np.float32]
+    pad_shift: NDArray[np.float32]
+    stroke_change_mm: NDArray[np.float32]
+
+    def subset(self, rows: NDArray[np.bool_] | NDArray[np.intp]) -> LoadTests:
+        return LoadTests(*(getattr(self, f.name)[rows] for f in fields(self)))
 
 
 @dataclass(frozen=True)
@@ -283,6 +316,7 @@ class Dataset:
     grasp: NDArray[np.int32]
     true_aoa_deg: NDArray[np.float32]
     series: list[NDArray[np.float32]] | None = None
+    load: LoadTests | None = None
 
     def __len__(self) -> int:
         return len(self.member)
@@ -302,6 +336,7 @@ class Dataset:
             grasp=self.grasp[rows],
             true_aoa_deg=self.true_aoa_deg[rows],
             series=series,
+            load=None if self.load is None else self.load.subset(rows),
         )
 
     def features(self, encoder: bool = False) -> NDArray[np.float64]:
@@ -383,7 +418,10 @@ def load_dataset(path: str | Path, expected_layout: SensorLayout | None = None) 
             f"{source}: sensor layout {list(layout.fsr_names)} does not match the expected "
             f"{list(expected_layout.fsr_names)}"
         )
-    problems = column_problems(table.schema, schema(layout, "series" in table.column_names))
+    with_load = "load_margin" in table.column_names
+    problems = column_problems(
+        table.schema, schema(layout, "series" in table.column_names, with_load)
+    )
     if not problems and table.num_rows == 0:
         problems.append("no rows: a dataset holds at least one grasp")
     if problems:
@@ -392,7 +430,8 @@ def load_dataset(path: str | Path, expected_layout: SensorLayout | None = None) 
     enc = np.column_stack(
         [table[c].to_numpy(zero_copy_only=False) for c in layout.encoder_names]
     ).astype(np.float32)
-    numeric = {c: table[c].to_numpy(zero_copy_only=False) for c in TRUTH_COLUMNS if c != "member"}
+    measured = [*TRUTH_COLUMNS, *(LOAD_COLUMNS if with_load else ())]
+    numeric = {c: table[c].to_numpy(zero_copy_only=False) for c in measured if c != "member"}
 
     def rows(mask: NDArray[np.bool_]) -> str:
         idx = np.flatnonzero(mask)
@@ -448,6 +487,9 @@ def load_dataset(path: str | Path, expected_layout: SensorLayout | None = None) 
         grasp=numeric["grasp"].astype(np.int32),
         true_aoa_deg=numeric["true_aoa_deg"].astype(np.float32),
         series=series,
+        load=LoadTests(*(numeric[c].astype(np.float32) for c in LOAD_COLUMNS))
+        if with_load
+        else None,
     )
 
 
@@ -485,6 +527,16 @@ def combine(datasets: Sequence[Dataset]) -> Dataset:
         if any(ds.series is None for ds in datasets)
         else [s for ds in datasets for s in ds.series or ()]
     )
+    load = (
+        None
+        if any(ds.load is None for ds in datasets)
+        else LoadTests(
+            *(
+                np.concatenate([getattr(ds.load, f.name) for ds in datasets])
+                for f in fields(LoadTests)
+            )
+        )
+    )
 
     def stacked(name: str) -> Any:
         return np.concatenate([getattr(ds, name) for ds in datasets])
@@ -499,4 +551,5 @@ def combine(datasets: Sequence[Dataset]) -> Dataset:
         grasp=stacked("grasp"),
         true_aoa_deg=stacked("true_aoa_deg"),
         series=series,
+        load=load,
     )

@@ -60,6 +60,18 @@ class Observation:
     sim_time_s: float | None = None
     series: NDArray[np.float32] | None = None
     """Closing series, one row a sample: time s, stroke mm, then each pad's force N."""
+    load_margin: float | None = None
+    """In simulation with a load test: the largest fraction of the robot's load the grasp
+    held (up to 2), and the palm's slip (mm) and turn (deg) on the member at the full load
+    or where it let go."""
+    load_slip_mm: float | None = None
+    load_rotation_deg: float | None = None
+    load_pad_drop: float | None = None
+    """What the robot sees of the load test at the full load: the drop of the summed pad
+    force, the largest change of one pad (both over the summed force unloaded), and the
+    encoder's change (mm)."""
+    load_pad_shift: float | None = None
+    load_stroke_change_mm: float | None = None
 
     def validate(self, layout: SensorLayout) -> None:
         """Raise :class:`SensorFault` naming what is wrong with this frame, if anything."""

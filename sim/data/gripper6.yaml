@@ -46,3 +46,14 @@ contact:
   stiffness: 10000
   damping: 30
   friction: 0.6
+holding:
+  # The load test (sim/holding.py): the robot's load ramps up on the grasp while the palm
+  # may slide along and turn about the member. The pads' silicone skin and the TPU fingers
+  # give elastically before they slide: in the simulator a holding grasp moves under 1 mm
+  # along the member and turns up to ~7 deg (the fingers' flexures twist), while one that
+  # lets go runs past 10 mm and 20 deg within a few steps of the ramp. The limits sit
+  # between: beyond 3 mm or 8 deg the grasp has slid. A palm that turns more than 10 deg
+  # when the wrist lets go, unloaded, had its fingers on the section's toes, not round it.
+  max_slip_mm: 3.0
+  max_rotation_deg: 8.0
+  max_settle_deg: 10.0

@@ -1,0 +1,133 @@
+"""Whether a grasp carries the robot: a load test in the contact simulation.
+
+After a grasp, the palm is let go of the wrist's pin and loaded, the member fixed, with
+what the holding gripper carries when the robot hangs on it. Of that wrench only two parts
+are carried by friction alone: the force along the member (the grasp slides) and the
+torque about the member's axis (it turns). The rest (pull-out, bending) is carried by the
+fingers' wrap and the palm, and is left to a carriage that lets the palm slide along and
+turn about the member axis only. The palm first settles unloaded (a soft grasp on an
+asymmetric section twists a little when the wrist lets go), then the load is ramped up,
+past the robot's to measure the margin, while the palm's slip and rotation from where it
+settled, the pads and the encoder are watched. A grasp holds when slip and rotation stay
+under the gripper description's limits at the full load.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as pb
+
+GRAVITY = 9.81
+SETTLE_S = 0.05
+"""The palm, let go unloaded, settles this long before the load is applied."""
+RAMP_S = 0.4
+"""The load rises from zero to ``RAMP_TO`` times the robot's over this time: slowly
+enough to be quasi-static (a grasp that cannot keep a load slides within a few steps)."""
+RAMP_TO = 2.0
+"""How far past the robot's load the test goes: the margin is measured up to twice it."""
+CARRIAGE_KG = 0.05
+
+
+@dataclass(frozen=True)
+class HangLoad:
+    """What friction must carry when the robot hangs on the gripper: the force along the
+    member (N) and the torque about its axis (N m), in the gripper's frame."""
+
+    axial_n: float
+    torque_nm: float
+
+    def scaled(self, fraction: float) -> HangLoad:
+        return HangLoad(self.axial_n * fraction, self.torque_nm * fraction)
+
+
+@dataclass(frozen=True)
+class RobotMass:
+    """The mass the holding gripper carries: the arm, the other gripper and a payload."""
+
+    arm_kg: float = 1.2
+    """Seven joint modules and two 0.36 m links of the arm (sim.arm.ArmGeometry)."""
+    gripper_kg: float = 0.5
+    """The other gripper: palm, actuator, fingers and electronics."""
+    payload_kg: float = 0.3
+    """Inspection sensors and cabling (a setting)."""
+
+    @property
+    def total_kg(self) -> float:
+        return self.arm_kg + self.gripper_kg + self.payload_kg
+
+    @property
+    def weight_n(self) -> float:
+        return self.total_kg * GRAVITY
+
+    def hang(self, gravity_in_grip: np.ndarray, com_in_grip_m: np.ndarray) -> HangLoad:
+        """The load of hanging with gravity's direction and the centre of mass (from the
+        member axis at the grasp) given in the gripper's frame (z along the member)."""
+        force = self.weight_n * np.asarray(gravity_in_grip, dtype=np.float64)
+        torque = np.cross(np.asarray(com_in_grip_m, dtype=np.float64), force)
+        return HangLoad(float(abs(force[2])), float(abs(torque[2])))
+
+
+REFERENCE_COM_OFFSET_M = 0.02
+
+
+def reference_load(robot: RobotMass | None = None) -> HangLoad:
+    """The load the secure-grasp rule is calibrated against: the robot hanging from a
+    vertical member (its whole weight along it) with its centre of mass 2 cm off the
+    member's vertical plane, as a slightly leaning body is (the torque about a member that
+    is not quite vertical)."""
+    r = robot or RobotMass()
+    return HangLoad(r.weight_n, r.weight_n * REFERENCE_COM_OFFSET_M)
+
+
+@dataclass(frozen=True)
+class HoldResult:
+    """A load test: whether the grasp held the full load, the largest fraction of it held
+    (up to ``RAMP_TO``), the palm's slip and rotation at the full load (or where it let
+    go), and what the pads and the encoder showed meanwhile."""
+
+    held: bool
+    margin: float
+    slip_mm: float
+    rotation_deg: float
+    settle_mm: float
+    settle_deg: float
+    pad_drop: float
+    """1 - the summed pad force at the full load (or where the grasp let go, if before)
+    over the summed force unloaded: what the pads show the robot."""
+    pad_shift: float
+    """The largest change of one pad's force meanwhile, over the summed force unloaded."""
+    stroke_change_mm: float
+    reason: str
+
+
+class Carriage:
+    """The palm on a carriage that slides along the member axis (through ``axis_point``,
+    world frame, along z) and on which it turns about that axis: two ball joints on the
+    axis make the hinge, a prismatic constraint the slide."""
+
+    def __init__(self, client: int, palm: int, axis_point: np.ndarray) -> None:
+        self.client, self.palm = client, palm
+        p0, _ = pb.getBasePositionAndOrientation(palm, physicsClientId=client)
+        self.body = pb.createMultiBody(CARRIAGE_KG, -1, -1, p0, physicsClientId=client)
+        pb.setCollisionFilterGroupMask(self.body, -1, 0, 0, physicsClientId=client)
+        self.constraints = [
+            pb.createConstraint(
+                self.body, -1, -1, -1, pb.JOINT_PRISMATIC, [0, 0, 1], [0, 0, 0], p0,
+                physicsClientId=client,
+            )
+        ]  # fmt: skip
+        for dz in (-0.05, 0.05):
+            pivot = list(np.add(axis_point, [0.0, 0.0, dz]) - np.asarray(p0))
+            self.constraints.append(
+                pb.createConstraint(
+                    palm, -1, self.body, -1, pb.JOINT_POINT2POINT, [0, 0, 0], pivot, pivot,
+                    physicsClientId=client,
+                )
+            )  # fmt: skip
+
+    def remove(self) -> None:
+        for c in self.constraints:
+            pb.removeConstraint(c, physicsClientId=self.client)
+        pb.removeBody(self.body, physicsClientId=self.client)
