@@ -1,5 +1,6 @@
-"""Simulation throughput: grasps per second per core, real-time factor, and the collection of
-set #3 on 1 and on 2 dask workers with the speed-up. Prints its figures; asserts nothing.
+"""Simulation throughput: grasps per second per core, real-time factor, the cost of a grasp
+with its load test against one without (a ratio), and the collection of set #3 on 1 and on
+2 dask workers with the speed-up. Prints its figures; asserts nothing.
 
     python bench/bench_sim.py [--grasps-per-aoa 20] [--skip-collection]
 """
@@ -12,7 +13,7 @@ import time
 from pathlib import Path
 
 from trusstouch.sim.collect import collect, grasp_seed
-from trusstouch.sim.grasp import GraspWorld
+from trusstouch.sim.grasp import GraspWorld, SimSettings
 from trusstouch.sim.gripper_description import load_gripper
 from trusstouch.skills.catalogue import load_catalogue
 
@@ -38,6 +39,17 @@ def main() -> None:
     print(
         f"one core, set 3, {n} grasps: {n / wall:.1f} grasps/s ({1000 * wall / n:.2f} ms per "
         f"grasp), real-time factor {sim_s / wall:.1f} (simulated s per wall s)"
+    )
+    with GraspWorld(gripper, SimSettings(load_test=True)) as world:
+        world.grasp(*pairs[0], 0)
+        t0 = time.perf_counter()
+        for k in range(2):
+            for m, a in pairs:
+                world.grasp(m, a, grasp_seed(0, m.id, a, k))
+        loaded = time.perf_counter() - t0
+    print(
+        f"one core, the same grasps with the load test: {n / loaded:.1f} grasps/s, "
+        f"{loaded / wall:.2f} x the cost of a grasp without it"
     )
     if args.skip_collection:
         return
