@@ -36,6 +36,26 @@ def _add_cluster(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scheduler", help="address of an existing dask scheduler")
 
 
+def _add_sim_conditions(p: argparse.ArgumentParser, prefix: str = "") -> None:
+    """The simulator's pose jitter and FSR noise (``--gripper-serial`` is the part)."""
+    p.add_argument(
+        f"--{prefix}jitter",
+        nargs=3,
+        type=float,
+        metavar=("LATERAL_MM", "AOA_DEG", "AXIAL_MM"),
+        help="uniform pose errors of each grasp, +- (default 3 2 10: the arm's accuracy)",
+    )
+    p.add_argument(
+        f"--{prefix}jitter-scale", type=float, default=1.0, help="multiply the pose jitter"
+    )
+    p.add_argument(
+        f"--{prefix}fsr-noise-scale",
+        type=float,
+        default=1.0,
+        help="multiply the FSRs' repeatability and ADC noise",
+    )
+
+
 def _add_tls(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tls-ca", type=Path, help="CA certificate (PEM) for tls/... endpoints")
     p.add_argument("--tls-cert", type=Path, help="this side's certificate (PEM)")
@@ -101,6 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=1,
         help="which simulated part (fixes the FSR part-to-part gains)",
     )
+    _add_sim_conditions(p)
     p.add_argument(
         "--load-test",
         action="store_true",
@@ -220,6 +241,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--confidence", type=float, default=0.99)
     p.add_argument("--budget", type=int, default=8)
+    _add_sim_conditions(p, "closed-loop-")
+    p.add_argument(
+        "--closed-loop-gripper-serial",
+        type=int,
+        help="the simulated part the closed loop grasps with (default: the dataset's)",
+    )
+    p.add_argument(
+        "--robustness",
+        action="store_true",
+        help="also recognise (info_gain, closed loop) at shifted conditions: jitter x1.5 "
+        "and x2, FSR noise x3, another part, each member left out of the model",
+    )
     p.add_argument("--seed", type=int, default=0)
     _add_cluster(p)
 

@@ -4,12 +4,16 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
+
+import numpy as np
 
 from trusstouch.sim.collect import collect
-from trusstouch.sim.grasp import GraspWorld, SimSettings
+from trusstouch.sim.grasp import GraspWorld, PoseJitter, SimSettings
 from trusstouch.sim.gripper_description import load_gripper
 from trusstouch.sim.holding import RobotMass
 from trusstouch.skills.catalogue import load_catalogue
+from trusstouch.skills.errors import InputError
 
 
 def show_command(args: argparse.Namespace) -> int:
@@ -23,6 +27,22 @@ def show_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def conditions(
+    base: SimSettings,
+    jitter: list[float] | None,
+    jitter_scale: float,
+    fsr_noise_scale: float,
+    gripper_serial: int | None = None,
+) -> SimSettings:
+    """``base`` with the jitter (lateral mm, AoA deg, axial mm) given, both scaled, and
+    another part: the options ``--jitter``, ``--jitter-scale``, ``--fsr-noise-scale``."""
+    if jitter is not None:
+        if not all(np.isfinite(v) and v >= 0 for v in jitter):
+            raise InputError(f"--jitter takes three finite values >= 0, got {jitter}")
+        base = replace(base, jitter=PoseJitter(*jitter))
+    return base.shifted(jitter_scale, fsr_noise_scale, gripper_serial)
+
+
 def stopped(parts: str, why: str) -> None:
     """Say that a collection stopped, and how to resume it."""
     print(
@@ -34,11 +54,16 @@ def stopped(parts: str, why: str) -> None:
 def collect_command(args: argparse.Namespace) -> int:
     catalogue = load_catalogue(args.catalogue)
     target = catalogue.target_set(args.target_set)
-    settings = SimSettings(
-        gripper_serial=args.gripper_serial,
-        record_series=args.series,
-        load_test=args.load_test,
-        robot=RobotMass() if args.payload_kg is None else RobotMass(payload_kg=args.payload_kg),
+    settings = conditions(
+        SimSettings(
+            gripper_serial=args.gripper_serial,
+            record_series=args.series,
+            load_test=args.load_test,
+            robot=RobotMass() if args.payload_kg is None else RobotMass(payload_kg=args.payload_kg),
+        ),
+        args.jitter,
+        args.jitter_scale,
+        args.fsr_noise_scale,
     )
     parts = f"{args.out}.parts"
     try:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict, dataclass, field, replace
+from typing import Any
 
 import numpy as np
 import pybullet as pb
@@ -36,6 +37,7 @@ from trusstouch.sim.holding import (
 )
 from trusstouch.sim.holding import SETTLE_S as HOLD_SETTLE_S
 from trusstouch.skills.catalogue import Member
+from trusstouch.skills.errors import InputError
 from trusstouch.skills.sections import Section
 from trusstouch.skills.tactile import Observation
 
@@ -85,6 +87,43 @@ class SimSettings:
     load_test: bool = False
     """Load-test every grasp with the robot's reference load (``sim.holding``)."""
     robot: RobotMass = field(default_factory=RobotMass)
+
+    def shifted(
+        self, jitter: float = 1.0, fsr_noise: float = 1.0, gripper_serial: int | None = None
+    ) -> SimSettings:
+        """These settings with the pose jitter and the FSR noise (repeatability and ADC
+        noise) scaled, or on another simulated part: a condition to test recognition under."""
+        if not (np.isfinite([jitter, fsr_noise]).all() and jitter >= 0 and fsr_noise >= 0):
+            raise InputError(
+                f"jitter and FSR noise scales must be finite and >= 0, got {jitter}, {fsr_noise}"
+            )
+        j, f = self.jitter, self.fsr
+        return replace(
+            self,
+            jitter=PoseJitter(j.lateral_mm * jitter, j.aoa_deg * jitter, j.axial_mm * jitter),
+            fsr=replace(
+                f,
+                repeatability=f.repeatability * fsr_noise,
+                adc_noise_counts=f.adc_noise_counts * fsr_noise,
+            ),
+            gripper_serial=self.gripper_serial if gripper_serial is None else gripper_serial,
+        )
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> SimSettings:
+        """The settings a dataset's metadata records (:meth:`as_dict`'s)."""
+        try:
+            robot = d.get("robot")
+            return cls(
+                jitter=PoseJitter(**d["jitter"]),
+                fsr=FsrParams(**d["fsr"]),
+                gripper_serial=int(d["gripper_serial"]),
+                record_series=bool(d["record_series"]),
+                load_test=bool(d.get("load_test", False)),
+                robot=RobotMass(**robot) if robot else RobotMass(),
+            )
+        except (KeyError, TypeError, ValueError) as e:
+            raise InputError(f"not the simulator's settings ({e!r}): {d}") from None
 
     def as_dict(self) -> dict[str, object]:
         d: dict[str, object] = {

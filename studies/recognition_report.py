@@ -127,6 +127,60 @@ def write_recognition_report(doc: dict[str, Any], out_dir: Path) -> Path:
             images=images,
         )
     )
+    if "robustness" in doc:
+        sections.append(_robustness_section(doc["robustness"], out_dir))
     return write_report(
         out_dir / "recognition.html", "Active recognition (thesis chapter 5)", sections
     )
+
+
+def _robustness_section(rob: dict[str, Any], out_dir: Path) -> Section:
+    """The table of conditions and the reliability diagram (stated confidence against
+    observed accuracy, one line a condition)."""
+    header = (
+        "condition",
+        "member %",
+        "member and AoA %",
+        "mean grasps",
+        "max grasps",
+        "confident wrong %",
+        "budget spent %",
+    )
+    rows = [
+        [
+            r["condition"],
+            f"{r['correct_member_pct']:.1f}",
+            f"{r['correct_pair_pct']:.1f}",
+            f"{r['mean_grasps']:.2f}",
+            r["max_grasps"],
+            f"{r['confident_wrong_pct']:.1f}",
+            f"{r['budget_spent_pct']:.1f}",
+        ]
+        for r in rob["results"]
+    ]
+    fig = new_figure(6, 5)
+    ax = fig.add_subplot(1, 1, 1)
+    ax.plot([0, 1], [0, 1], color="0.6", lw=1, ls="--", label="calibrated")
+    for r in rob["results"]:
+        if r["reliability"]:
+            ax.plot(
+                [b["stated"] for b in r["reliability"]],
+                [b["observed"] for b in r["reliability"]],
+                marker="o",
+                label=r["condition"],
+            )
+    ax.set_xlabel("stated confidence (member posterior at the stop)")
+    ax.set_ylabel("observed accuracy (correct member)")
+    ax.set_xlim(0.4, 1.005)
+    ax.set_ylim(0.4, 1.005)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Reliability of the stated confidence")
+    save_figure(fig, out_dir / "reliability.png")
+    text = (
+        f"A model trained on every grasp of the dataset recognises in closed loop ({rob['policy']},"
+        f" {rob['starts']} starts) under the conditions it was trained at and shifted ones;"
+        " 'members left out': each member recognised by a model trained without it, where"
+        " every answer is wrong and a confident one is the dangerous failure."
+    )
+    return Section("Robustness", [text], [(header, rows)], ["reliability.png"])

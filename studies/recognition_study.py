@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import json
 import zlib
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -81,6 +81,8 @@ class Episode:
     correct_pair: bool
     grasps: int
     reason: str
+    confidence: float
+    """The member's posterior when the recognition stopped."""
 
 
 def _key(member: str, aoa: float) -> str:
@@ -98,10 +100,12 @@ def run_episodes(
     replay: Replay | None,
     gripper: GripperDescription | None,
     keep_history: Sequence[tuple[str, float]] = (),
+    settings: SimSettings | None = None,
 ) -> tuple[list[Episode], dict[str, RecognitionResult]]:
-    """Recognise from each start, in replay (``replay``) or live (``gripper``)."""
+    """Recognise from each start, in replay (``replay``) or live (``gripper``, under
+    ``settings``: default the simulator's)."""
     sensor = SensorModel.of(model)
-    world = cached_world(gripper, SimSettings()) if gripper is not None else None
+    world = cached_world(gripper, settings or SimSettings()) if gripper is not None else None
     episodes: list[Episode] = []
     kept: dict[str, RecognitionResult] = {}
     for member_id, start in starts:
@@ -137,7 +141,9 @@ def run_episodes(
         r = rec.result
         ok_member = r.member == member_id
         ok_pair = ok_member and member.same_pose(r.aoa_deg, aoa)
-        episodes.append(Episode(member_id, start, ok_member, ok_pair, r.grasps, r.reason))
+        episodes.append(
+            Episode(member_id, start, ok_member, ok_pair, r.grasps, r.reason, r.confidence)
+        )
         if (member_id, start) in keep_history:
             kept[_key(member_id, start)] = r
     return episodes, kept
@@ -153,6 +159,8 @@ def summarise(episodes: list[Episode]) -> dict[str, float]:
         "median_grasps": float(np.median(g)),
         "max_grasps": int(g.max()),
         "budget_spent_pct": 100.0 * float(np.mean([e.reason == "budget" for e in episodes])),
+        "confident_wrong_pct": 100.0
+        * float(np.mean([e.reason == "confident" and not e.correct_member for e in episodes])),
     }
 
 
@@ -197,11 +205,15 @@ def run_recognition_study(
     scheduler: str | None = None,
     progress: bool = True,
     stride: int = 1,
+    conditions: Callable[[SimSettings], SimSettings] | None = None,
+    robustness: bool = False,
 ) -> dict[str, Any]:
     """Train on part of each pair's grasps, then recognise from every starting pair (every
     ``stride``-th one, for quick runs): offline, replaying held-out grasps, and in closed
     loop, grasping in the simulator (by default only for a simulated dataset: the
-    simulator cannot stand in for a real gripper)."""
+    simulator cannot stand in for a real gripper), under the dataset's own settings or
+    those ``conditions`` makes of them. With ``robustness``, also the robustness study
+    (:mod:`studies.robustness`)."""
     ds = load_dataset(dataset)
     if closed_loop is None:
         closed_loop = ds.meta.simulated
@@ -226,6 +238,9 @@ def run_recognition_study(
         if ds.meta.gripper["sha256"] != gripper.sha256:
             raise InputError(f"{dataset} was collected with another gripper than gripper #6")
     replay = Replay.of(model, ds.subset(ds.grasp >= n_train))
+    base = SimSettings.from_dict(ds.meta.settings) if ds.meta.simulated else SimSettings()
+    base = replace(base, record_series=False, load_test=False)  # what the loop needs
+    live = conditions(base) if conditions is not None else base
     target = catalogue.target_set(ds.meta.target_set)
     held = set(replay.rows)
     starts = [(m.id, a) for m, a in target.pairs() if _key(m.id, a) in held][::stride]
@@ -258,6 +273,7 @@ def run_recognition_study(
             r if mode == "replay" else None,
             gripper if mode == "closed_loop" else None,
             keep,
+            live,
         )
 
     try:
@@ -290,6 +306,7 @@ def run_recognition_study(
         "seed": seed,
         "starts": len(starts),
         "calibration": {"vote_power": model.vote_power, "vote_floor": model.vote_floor},
+        "closed_loop_settings": live.as_dict() if closed_loop else None,
         "results": [
             {"mode": mode, "policy": spec.label, **summarise(results[mode, s])}
             for mode in modes
@@ -302,6 +319,13 @@ def run_recognition_study(
         },
         "histories": histories,
     }
+    if robustness:
+        from trusstouch.studies.robustness import run_robustness
+
+        doc["robustness"] = run_robustness(
+            ds, catalogue, gripper, live, seed, confidence, budget, stride, workers, scheduler,
+            progress,
+        )  # fmt: skip
     out_dir.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out_dir / "recognition.json", json.dumps(doc, indent=1))
     return doc
