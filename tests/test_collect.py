@@ -18,7 +18,7 @@ from trusstouch.sim.collect import CollectionResult, collect
 from trusstouch.sim.grasp import SimSettings
 from trusstouch.sim.gripper_description import load_gripper
 from trusstouch.skills.catalogue import load_catalogue
-from trusstouch.skills.dataset import DatasetError, load_dataset
+from trusstouch.skills.dataset import DatasetError, load_dataset, read_meta
 
 
 @pytest.fixture(scope="module")
@@ -139,3 +139,21 @@ def test_complete_output_with_other_settings_is_not_overwritten(reference: Path)
         _set1(reference, grasps_per_aoa=2)
     assert reference.read_bytes() == before
     assert len(load_dataset(reference)) == 144
+
+
+def test_the_conditions_are_set_on_the_command_line_and_recorded(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from trusstouch.cli.main import main
+
+    out = tmp_path / "shifted.parquet"
+    args = ["sim", "collect", "--set", "1", "--grasps-per-aoa", "1", "--workers", "0",
+            "--out", str(out)]  # fmt: skip
+    assert main([*args, "--jitter", "6", "4", "20", "--fsr-noise-scale", "3"]) == 0
+    settings = read_meta(out).settings
+    assert settings["jitter"] == {"lateral_mm": 6.0, "aoa_deg": 4.0, "axial_mm": 20.0}
+    assert settings["fsr"]["repeatability"] == pytest.approx(3 * 0.02)
+    assert main([*args, "--jitter-scale", "2"]) == 2  # other settings: refused, kept
+    assert "exists with other settings" in capsys.readouterr().err
+    assert main([*args[:-1], str(tmp_path / "x.parquet"), "--jitter-scale", "-1"]) == 2
+    assert "must be finite and >= 0" in capsys.readouterr().err

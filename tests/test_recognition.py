@@ -217,3 +217,39 @@ def test_symmetric_members_count_symmetric_aoas_as_the_same_pose() -> None:
     assert c.member("CHS48.3x3.2").same_pose(30.0, -150.0)
     assert not c.member("L50x50x5").same_pose(0.0, 180.0)
     assert not c.member("IPE80").same_pose(0.0, 90.0)
+
+
+def test_the_robustness_section_shifts_the_closed_loop_and_leaves_members_out(
+    small: Path, tmp_path: Path
+) -> None:
+    doc = run_recognition_study(
+        small,
+        tmp_path,
+        taus=(),
+        train_fraction=0.5,
+        workers=0,
+        progress=False,
+        stride=12,
+        conditions=lambda base: base.shifted(jitter=1.5),
+        robustness=True,
+    )
+    assert doc["closed_loop_settings"]["jitter"]["lateral_mm"] == 4.5  # 1.5 x 3 mm
+    rob = doc["robustness"]
+    names = [r["condition"] for r in rob["results"]]
+    assert names == [
+        "as trained", "jitter x1.5", "jitter x2", "FSR noise x3", "another part",
+        "members left out",
+    ]  # fmt: skip
+    assert rob["settings"]["jitter x2"]["jitter"]["aoa_deg"] == 2 * 1.5 * 2.0
+    assert rob["settings"]["FSR noise x3"]["fsr"]["adc_noise_counts"] == 3 * 0.5
+    left_out = rob["results"][-1]
+    assert left_out["episodes"] == rob["starts"]
+    assert left_out["correct_member_pct"] == 0.0
+    assert left_out["confident_wrong_pct"] + left_out["budget_spent_pct"] == 100.0
+    for r in rob["results"][:-1]:
+        assert r["episodes"] == rob["starts"]
+        assert sum(b["episodes"] for b in r["reliability"]) == r["episodes"]
+        assert all(0.0 <= b["observed"] <= 1.0 for b in r["reliability"])
+    page = write_recognition_report(doc, tmp_path).read_text()
+    assert "Robustness" in page
+    assert (tmp_path / "reliability.png").exists()
