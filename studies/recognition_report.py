@@ -171,8 +171,12 @@ def _robustness_section(rob: dict[str, Any], out_dir: Path) -> Section:
             )
     ax.set_xlabel("stated confidence (member posterior at the stop)")
     ax.set_ylabel("observed accuracy (correct member)")
-    ax.set_xlim(0.4, 1.005)
-    ax.set_ylim(0.4, 1.005)
+    points = [
+        v for r in rob["results"] for b in r["reliability"] for v in (b["stated"], b["observed"])
+    ]
+    lo = min([0.95, *points]) - 0.005  # the stops sit near the threshold: zoom on them
+    ax.set_xlim(lo, 1.0005)
+    ax.set_ylim(lo, 1.0005)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title("Reliability of the stated confidence")
