@@ -10,7 +10,8 @@ load and open the other gripper.
         │   ├── Move the free gripper
         │   ├── Shift the hold along the held member (grasp, hold securely, move the
         │   │   load onto it), then move
-        │   └── Detour: climb a route of other members (``bt.route``), then move
+        │   └── Detour: climb a route of other members (``bt.route``), then move;
+        │       when that move fails, detour again from there
         ├── Recognise the mapped member (the first look, else open and look again)
         │   └── Recognise beam (``recognise_beam``), Hold securely: secure? or (open,
         │       next approach, turn, grasp) x3, Is it the mapped member?
@@ -59,6 +60,9 @@ from trusstouch.skills.model import TactileModel
 
 CLIMB = "/climb"
 HOLD_ATTEMPTS = 3
+DETOUR_TRIES = 2
+"""A detour whose move to the member fails is climbed again from where it stopped (round
+every member it stopped at or set out from)."""
 LOOK_AGAIN_CONFIDENCE = 0.999
 """A second look, after the first disagreed with the map, must be surer."""
 
@@ -351,10 +355,14 @@ def _move_or_shift(
             f"Detour towards {member}", member, None, tolerance, 2, detour, stop_short=True
         )
         ways.append(
-            py_trees.composites.Sequence(
-                "Detour, then move",
-                memory=True,
-                children=[around, move("Move the free gripper after the detour")],
+            py_trees.decorators.Retry(
+                "Detour, then move (again from where it stopped)",
+                py_trees.composites.Sequence(
+                    "Detour, then move",
+                    memory=True,
+                    children=[around, move("Move the free gripper after the detour")],
+                ),
+                num_failures=DETOUR_TRIES,
             )
         )
     return py_trees.composites.Selector("Move, shift or detour", memory=True, children=ways)

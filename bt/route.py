@@ -76,6 +76,9 @@ class ClimbRoute(py_trees.decorators.Decorator):
         self.stop_short = stop_short
         """Stop at the member before the goal, by another way than the direct step (a
         Climb-to-member's detour, which then steps to the goal itself)."""
+        self.stopped: list[str] = []
+        """With ``stop_short``: the members the route set out from, over every run of this
+        node (run again when the move after it failed); no step from them to the goal."""
         self.bb = self.attach_blackboard_client(name=name, namespace=scoped(CLIMB))
         for key in ("route", "failure"):
             self.bb.register_key(key, access=Access.WRITE)
@@ -93,7 +96,7 @@ class ClimbRoute(py_trees.decorators.Decorator):
         self.kwargs = kwargs
 
     def initialise(self) -> None:
-        self.avoid: list[tuple[str, str]] = []
+        self.avoid: list[tuple[str, str]] = [(m, self.goal) for m in self.stopped]
         self.failed: list[dict[str, str]] = []
         self.planned: list[list[str]] = []
         self.remaining: list[tuple[str, float]] = []
@@ -131,7 +134,8 @@ class ClimbRoute(py_trees.decorators.Decorator):
             self.feedback_message = why
             self._publish()
             return Status.FAILURE
-        if self.stop_short and len(route) == 2 and (route[0][0], self.goal) not in self.avoid:
+        if self.stop_short and route[0][0] not in self.stopped:
+            self.stopped.append(route[0][0])
             self.avoid.append((route[0][0], self.goal))  # the step that failed: go round
             return self._plan()
         self.here = route[0][0]

@@ -6,13 +6,16 @@ look-ahead a mission's sequence of Climb-to-member steps is given."""
 from __future__ import annotations
 
 import itertools
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import pytest
+from py_trees.common import Status
 
 from trusstouch.bt.climb import MoveFreeGripper
 from trusstouch.bt.missions import build_tree, load_mission
+from trusstouch.bt.route import ClimbRoute
 from trusstouch.bt.runner import check_climber_log
 from trusstouch.cli.compose import run_mission
 from trusstouch.drivers.protocol import ProtocolError, parse_climber_request
@@ -114,6 +117,40 @@ def test_a_failing_step_is_retried_then_avoided_and_the_robot_stays_held(
     assert climber.state.secure[climber.root]
     assert climber.holds[-1].member == "leg0"
     assert climber.denied == 0
+
+
+class _MapOnly:
+    """A climber of which only the route planning is used: the robot is at ``here``; a
+    direct step to the goal unless avoided, else round by the first member not avoided."""
+
+    def __init__(self, here: str) -> None:
+        self.here = here
+
+    def plan_route(
+        self, goal: str, avoid: Sequence[tuple[str, str]] = ()
+    ) -> list[tuple[str, float]] | None:
+        for via in ("", "X", "Y", "Z"):
+            if via == self.here:
+                continue
+            hops = [self.here, via, goal] if via else [self.here, goal]
+            if not any((a, b) in avoid for a, b in itertools.pairwise(hops)):
+                return [(m, 0.5) for m in hops]
+        return None
+
+
+def test_a_detour_run_again_goes_round_every_member_it_set_out_from() -> None:
+    detour = ClimbRoute("Detour", "G", None, 0.25, 2, {}, stop_short=True)
+    climber = _MapOnly("S")
+    detour.climber = climber  # type: ignore[assignment]
+    detour._next = lambda: Status.RUNNING  # type: ignore[method-assign]  # routes only
+    detour.initialise()
+    detour._plan()
+    assert detour.planned == [["S", "X", "G"]]  # not the direct step, which failed
+    climber.here = "X"  # the detour stopped at X, and the move from X to G failed: again
+    detour.initialise()
+    detour._plan()
+    assert detour.planned == [["X", "Y", "G"]]  # neither from X nor back by S
+    assert detour.stopped == ["S", "X"]
 
 
 def test_shifting_the_hold_moves_the_load_along_the_member(tower: Tower, world: GraspWorld) -> None:
