@@ -7,9 +7,12 @@ on the 10° grid, every IK branch the arm finds), throws out those whose gripper
 a neighbouring member, ranks the rest by motion, nearness to the preferred ``t``, the
 secure-grasp rate of the approach for the profile (``SecureRates``) and clearance, and
 keeps only those from which the *next* step can start: after the load moves onto the new
-hold, the gripper left behind must be able to back off its member. The best survivors get
+hold, the gripper left behind must be able to back off its member (the first step from
+the start's parked gripper too). The best survivors get
 a straight approach and a joint path from OMPL (``sim.motion``); the first that has both is
-the plan. Failures are typed (:class:`PlanFailure`): the step, the member and why.
+the plan. A hold on the next member that a look-ahead found a way to is weighed first when
+that step is planned from the same start. Failures are typed (:class:`PlanFailure`): the
+step, the member and why.
 """
 
 from __future__ import annotations
@@ -54,13 +57,18 @@ leaves the next step a start."""
 IK_CANDIDATES = 80
 """Holds (t, approach) ranked best before inverse kinematics that get an IK search."""
 IK_STARTS = 4
+IK_DEEP_STARTS = 10
+"""Starts per hold of a second, deeper IK search when the first finds the arm reaches no
+hold (holds near the arm's reach or folded round a node, which few random starts miss)."""
 IK_WANTED = 40
 """A step stops its IK search once it has this many arm configurations to weigh."""
 PLANNED = 12
 """Ranked candidates whose approach and look-ahead are checked."""
-SEARCHES_PER_STEP = 8
+SEARCHES_PER_STEP = 5
 """Joint-path searches a step may spend over every way off the old member and the wider
-look along its member (with OMPL's check budget, about 6 s in all) before it gives up."""
+look along its member (with OMPL's check budget, about 4 s in all) before it gives up. In
+the failing missions traced, a transfer solved at all was solved by the first or second
+search; each further way off costs the holds' inverse kinematics again (about 0.5 s)."""
 REVERSED_SIGNS = np.array([1.0, -1.0, 1.0, 1.0, 1.0, -1.0, 1.0])
 """Joints read from the other end: the yaw joints, whose axis the half turn between the
 grippers keeps, change sign."""
@@ -68,9 +76,15 @@ LOOKAHEADS = 6
 """Holds of a step whose look-ahead is weighed (the best of them with a path wins)."""
 LOOKAHEAD_HOLDS = 10
 """Holds on the next member a look-ahead weighs (the first the arm reaches)."""
-LOOKAHEAD_SEARCHES = 3
-LOOKAHEAD_BUDGET = 1500
+LOOKAHEAD_SEARCHES = 1
+"""Holds on the next member a look-ahead searches a path to: one, so that the step's
+look-ahead budget is spread over its holds rather than spent on the first."""
+LOOKAHEAD_BUDGET = 1000
 """Validity checks a look-ahead's short search may spend."""
+LOOKAHEAD_CHECKS = 6000
+"""Validity checks the look-aheads of one step may spend in searches together; with none
+left, a look-ahead takes only straight moves (through a tucked pose). Without it, six
+look-aheads of three searches each cost up to 8 s a step."""
 TUCKS = 8
 """Tucked poses a transfer may pass through (see :meth:`HoldPlanner._tucks`)."""
 MOTION_RAD = np.pi / 4
@@ -168,23 +182,30 @@ class HoldPlanner:
         self.seed = seed
         self.motion = JointPlanner(arm) if planner is None else JointPlanner(arm, planner)
         self._searches_left = SEARCHES_PER_STEP
-        self._standoff: dict[tuple[int, float], float] = {}
+        self._lookahead_checks = LOOKAHEAD_CHECKS
+        self._frames: dict[tuple[int, float], tuple[Vec, Vec]] = {}
+        """(member, frame angle) -> the palm's rotation and its offset from the member's
+        axis (m)."""
         self._tucked_at: dict[tuple[Placement, bytes], list[Vec]] = {}
         self._ahead: dict[tuple[Placement, Placement, bytes], bool] = {}
-        """(member, frame angle) -> the palm's standoff from the member's axis (m)."""
+        self._promised: dict[tuple[Placement, int, bytes], _Candidate] = {}
+        """(hold, next member, backed-off start) -> the hold on the next member that a
+        look-ahead found a way to from there: that step weighs it first."""
 
     # Frames and collision sets.
     def pose(self, p: Placement) -> Pose:
         """The palm frame of a gripper closing on ``p``: the palm face where the guarded
         approach first touches."""
         tm = self.tower.members[p.member]
-        rot = tm.approach(p.angle_deg)
         key = (p.member, p.angle_deg)
-        if key not in self._standoff:
+        if key not in self._frames:
+            rot = tm.approach(p.angle_deg)
             section = tm.member.section.rotated(-tm.section_aoa(p.angle_deg))
             offset = approach_offset_mm(section, 0.0, self.gripper.palm.width / 2)
-            self._standoff[key] = (offset + self.gripper.pads.proud - APPROACH_PRELOAD_MM) * 1e-3
-        return Pose(tm.point(p.t) + rot[:, 1] * self._standoff[key], rot)
+            standoff = (offset + self.gripper.pads.proud - APPROACH_PRELOAD_MM) * 1e-3
+            self._frames[key] = (rot, rot[:, 1] * standoff)
+        rot, off = self._frames[key]
+        return Pose(tm.point(p.t) + off, rot)
 
     @staticmethod
     def allowed(root: Placement, tip_member: int | None) -> set[tuple[int, int]]:
@@ -245,7 +266,9 @@ class HoldPlanner:
         """The best hold on member ``index`` near ``t`` and the path there from ``q0``;
         ``then`` (member, t) is the step after, which the hold should leave reachable."""
         step = f"move to {self.name(index)} at t = {t:.2f}"
-        self._searches_left = SEARCHES_PER_STEP  # shared by the wider look below
+        # Shared by every way off, the wider look below and (checks) the look-aheads.
+        self._searches_left = SEARCHES_PER_STEP
+        self._lookahead_checks = LOOKAHEAD_CHECKS
         with self.arm.kept():
             plan = self._plan_move(q0, root, free, index, t, tolerance, attempt, step, then)
             if (isinstance(plan, MovePlan) and plan.ahead) or tolerance >= WIDE_TOLERANCE:
@@ -359,6 +382,15 @@ class HoldPlanner:
         considered, candidates = self._candidates(
             start, root, index, t, tolerance, attempt, wanted=IK_WANTED
         )
+        if considered and not candidates:
+            _, candidates = self._candidates(
+                start, root, index, t, tolerance, attempt, IK_DEEP_STARTS, IK_WANTED
+            )
+        # The hold a look-ahead vouched for from this very start (the inverse kinematics
+        # above, seeded by the attempt, need not find it again).
+        promised = self._promised.get((root, index, start.tobytes()))
+        if promised is not None and abs(promised.t - t) <= tolerance + 1e-9:
+            candidates = [promised, *candidates]
         if not considered:
             return PlanFailure(FailureKind.NO_REACH, name, step, "every approach touches the truss")
         if not candidates:
@@ -384,10 +416,11 @@ class HoldPlanner:
         ordered = sorted(
             viable,
             key=lambda v: (
+                v[0] is not promised,
                 not (
                     self.motion.known(start, v[2][-1], free_set)
                     or arm.path_collision(start, v[2][-1], free_set) is None
-                )
+                ),
             ),
         )
         # Paths are searched for holds of the best look-ahead grade found so far: the next
@@ -399,11 +432,8 @@ class HoldPlanner:
         for c, p, approach in ordered:
             if self._searches_left <= 0:
                 break
-            if free is None:
-                grade = 2
-            else:
-                grade = self._lookahead(c.q, p, root, then, looked < LOOKAHEADS)
-                looked += int(grade > 0 and then is not None)
+            grade = self._lookahead(c.q, p, root, then, looked < LOOKAHEADS)
+            looked += int(grade > 0 and then is not None)
             if grade == 0 or (fallback is not None and grade <= fallback[0]):
                 continue  # a hold the other gripper cannot leave is a dead end: never
             self._searches_left -= 1
@@ -566,12 +596,11 @@ class HoldPlanner:
             approach = self._approach(c.q, self.pose(Placement(index, c.t, c.angle)), near, root)
             if approach is None:
                 continue
-            if self.arm.path_collision(start, approach[-1], free_set) is None:
-                return True
-            look = self.motion.plan(
-                start, approach[-1], free_set, index, LOOKAHEAD_BUDGET, self._tucks(root)
-            )
+            budget = min(LOOKAHEAD_BUDGET, self._lookahead_checks)
+            look = self.motion.plan(start, approach[-1], free_set, index, budget, self._tucks(root))
+            self._lookahead_checks -= look.checks
             if look.path is not None:
+                self._promised[(root, index, start.tobytes())] = c
                 return True
             tried += 1
             if tried >= LOOKAHEAD_SEARCHES:

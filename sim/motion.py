@@ -108,8 +108,8 @@ class JointPlanner:
         """A path q0 -> q1 touching nothing but ``allowed``: the straight line when it is
         clear, or two straight moves through one of ``vias`` (say, poses tucking the arm in
         clear of the truss), else OMPL's search (within ``budget`` checks, default the
-        planner's), simplified; its path is checked again joint by joint. A query solved
-        before (a look-ahead's, say) is answered with the same path."""
+        planner's; none with a budget of 0), simplified; its path is checked again joint by
+        joint. A query solved before (a look-ahead's, say) is answered with the same path."""
         t0 = time.perf_counter()
         arm = self.arm
         if arm.path_collision(q0, q1, allowed) is None:
@@ -123,11 +123,14 @@ class JointPlanner:
                 and arm.path_collision(via, q1, allowed) is None
             ):
                 return MotionResult([via, q1], 0, time.perf_counter() - t0)
+        budget = self.budget if budget is None else budget
+        if budget <= 0:
+            return MotionResult(None, 0, time.perf_counter() - t0)
         spent = 0
         path = None
         for attempt in range(VERIFY_ATTEMPTS):
             with arm.kept():
-                path, checks = self._search(q0, q1, allowed, seed + attempt, budget or self.budget)
+                path, checks = self._search(q0, q1, allowed, seed + attempt, budget)
             spent += checks
             if path is None or all(
                 arm.path_collision(a, b, allowed) is None for a, b in itertools.pairwise(path)
