@@ -249,6 +249,13 @@ class ChooseNextAoA(RecogniseBeamLeaf):
                     f"grasp budget spent: {r.grasps} grasps, best {r.member} at "
                     f"p = {r.confidence:.3f}"
                 )
+            if r.reason == "unknown":
+                floor = recogniser.sensor.model.evidence_floor
+                return self.fail(
+                    f"unknown member: {r.grasps} grasps fit no member the model knows "
+                    f"(evidence {r.evidence:.2f} below {floor:.2f}; nearest {r.member} at "
+                    f"p = {r.confidence:.3f})"
+                )
             return self.fail(f"no next AoA: {r.reason}")
         self.bb.next_shift_deg = shift
         self.feedback_message = f"turn {shift:+.0f} deg"

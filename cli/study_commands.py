@@ -55,7 +55,8 @@ def recognition(args: argparse.Namespace) -> int:
         print(
             f"robustness {r['condition']:18s} member {r['correct_member_pct']:5.1f} % "
             f"pair {r['correct_pair_pct']:5.1f} % grasps mean {r['mean_grasps']:.2f} "
-            f"max {r['max_grasps']} confident wrong {r['confident_wrong_pct']:.1f} %"
+            f"max {r['max_grasps']} confident wrong {r['confident_wrong_pct']:.1f} % "
+            f"unknown {r['unknown_pct']:.1f} %"
         )
     print(write_recognition_report(rec, args.out_dir))
     return 0

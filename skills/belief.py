@@ -60,17 +60,21 @@ class Belief:
         k = self.shift_steps(shift_deg)
         self.p = np.stack([predict(ring, k, self.kernel, mode="wrap") for ring in self.p])
 
-    def update(self, likelihood: NDArray[np.float64]) -> None:
-        """Bayes' rule with a likelihood of the same shape as the belief."""
+    def update(self, likelihood: NDArray[np.float64]) -> float:
+        """Bayes' rule with a likelihood of the same shape as the belief; the log of the
+        evidence, the likelihood the belief predicted for this observation (how well any
+        pair it holds explains it)."""
         lik = np.asarray(likelihood, dtype=np.float64)
         if lik.shape != self.p.shape:
             raise ValueError(f"likelihood shape {lik.shape} != belief shape {self.p.shape}")
         if not np.isfinite(lik).all() or lik.min() < 0 or lik.max() <= 0:
             raise ValueError("likelihood must be finite, non-negative and not all zero")
+        evidence = float((lik * self.p).sum())
         post = update(lik.ravel(), self.p.ravel())
-        if not np.isfinite(post).all():
+        if not np.isfinite(post).all() or evidence <= 0:
             raise ValueError("the likelihood leaves no probability on any pair")
         self.p = post.reshape(self.p.shape)
+        return float(np.log(evidence))
 
     def member_marginal(self) -> NDArray[np.float64]:
         return np.asarray(self.p.sum(axis=1))

@@ -15,7 +15,7 @@ import logging
 import warnings
 import zipfile
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -62,6 +62,10 @@ class TactileModel:
     """Calibration of the votes as a likelihood: p(class | votes) ~ (vote + floor)^power,
     fitted on the out-of-bag votes (temperature scaling)."""
     training: dict[str, Any]
+    evidence_floor: float | None = None
+    """The mean log-evidence per grasp below which a recognition is of a member the model
+    does not know: the 1st percentile over recognitions of the known members replayed from
+    out-of-bag votes (None: no open-set check, as in models made before it)."""
 
     @property
     def n_features(self) -> int:
@@ -118,6 +122,7 @@ class TactileModel:
             "n_classes": len(self.classes),
             "vote_power": self.vote_power,
             "vote_floor": self.vote_floor,
+            "evidence_floor": self.evidence_floor,
             "training": self.training,
             "sha256": _digests(arrays),
         }
@@ -171,6 +176,7 @@ class TactileModel:
                 vote_power=float(header["vote_power"]),
                 vote_floor=float(header["vote_floor"]),
                 training=dict(header["training"]),
+                evidence_floor=_optional_float(header.get("evidence_floor")),
             )
         except (KeyError, TypeError, ValueError, ForestFormatError) as e:
             raise ModelError(f"{source}: inconsistent model file ({e})") from e
@@ -189,6 +195,59 @@ class TactileModel:
                 f"{list(expected_layout.fsr_names)}"
             )
         return model
+
+
+def _optional_float(v: Any) -> float | None:
+    if v is None:
+        return None
+    if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v):
+        raise ValueError(f"evidence_floor must be a finite number, got {v!r}")
+    return float(v)
+
+
+EVIDENCE_QUANTILE = 0.01
+"""The share of known members' recognitions the open-set check may call unknown."""
+
+
+def evidence_floor(
+    model: TactileModel,
+    votes: NDArray[np.float64],
+    y: NDArray[np.int64],
+    quantile: float = EVIDENCE_QUANTILE,
+    confidence: float = 0.99,
+    budget: int = 8,
+    seed: int = 0,
+) -> float:
+    """The ``quantile`` of the mean log-evidence per grasp over recognitions of the known
+    members (two from every class, turning 90 deg between grasps, each grasp drawn from
+    the out-of-bag ``votes`` of the class it is at), as :class:`Recogniser` computes it."""
+    from trusstouch.skills.catalogue import wrap_aoa
+    from trusstouch.skills.sensor_model import SensorModel
+
+    sensor = SensorModel.of(model)
+    rows = {c: np.flatnonzero(y == c) for c in np.unique(y)}
+    index = {
+        (str(m), round(float(a))): c
+        for c, (m, a) in enumerate(zip(model.class_member, model.class_aoa_deg, strict=True))
+    }
+    rng = np.random.default_rng(seed)
+    means = []
+    for c in rows:
+        for _ in range(2):
+            member, aoa = str(model.class_member[c]), float(model.class_aoa_deg[c])
+            belief, evidence = sensor.new_belief(), []
+            for _ in range(budget):
+                at = rows.get(index.get((member, round(aoa)), -1))
+                if at is None or len(at) == 0:
+                    break
+                evidence.append(belief.update(sensor.grid_likelihood(votes[rng.choice(at)])))
+                if belief.member_marginal().max() >= confidence:
+                    break
+                belief.predict(90.0)
+                aoa = float(wrap_aoa(aoa + 90.0))
+            if evidence:
+                means.append(float(np.mean(evidence)))
+    return float(np.quantile(means, quantile))
 
 
 def _digests(arrays: dict[str, NDArray[Any]]) -> dict[str, str]:
@@ -275,7 +334,7 @@ def train_model(
     confusion = oob_confusion(oob[seen], y[seen], len(classes))
     power, floor = calibrate_votes(oob[seen], y[seen])
     meta = ds.meta
-    return TactileModel(
+    model = TactileModel(
         classes=classes,
         class_member=split[:, 0],
         class_aoa_deg=split[:, 2].astype(np.float64),
@@ -308,3 +367,4 @@ def train_model(
             "versions": meta.versions,
         },
     )
+    return replace(model, evidence_floor=evidence_floor(model, oob[seen], y[seen], seed=seed))

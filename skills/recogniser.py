@@ -54,8 +54,11 @@ class RecognitionResult:
     confidence: float
     grasps: int
     reason: str
-    """``confident`` or ``budget``."""
+    """``confident``, ``budget``, or ``unknown``: the grasps fit no member the model knows
+    (their evidence is below the model's floor), whatever the belief's best member."""
     history: tuple[GraspStep, ...]
+    evidence: float = 0.0
+    """The mean log-evidence per grasp: how well the belief predicted each grasp."""
 
 
 class RecognitionError(RuntimeError):
@@ -86,6 +89,7 @@ class Recogniser:
         self._reachable = self._check_shifts(reachable_shifts_deg)
         self._belief: Belief | None = None
         self._history: list[GraspStep] = []
+        self._evidence: list[float] = []
         self._pending = 0.0
         self._next: float | None = None
         self._reason: str | None = None
@@ -108,6 +112,7 @@ class Recogniser:
     def start(self) -> None:
         self._belief = self.sensor.new_belief()
         self._history = []
+        self._evidence = []
         self._pending = 0.0
         self._next = None
         self._reason = None
@@ -134,6 +139,11 @@ class Recogniser:
         """The rotation to make before the next grasp (None when done)."""
         return None if self.done else self._next
 
+    @property
+    def evidence(self) -> float:
+        """The mean log-evidence per grasp so far (see :class:`RecognitionResult`)."""
+        return float(np.mean(self._evidence)) if self._evidence else 0.0
+
     def observe(self, obs: Observation) -> None:
         """Take one grasp made after the last commanded rotation."""
         x = self.sensor.model.features(obs)  # validates the frame: a NaN raises SensorFault
@@ -149,7 +159,7 @@ class Recogniser:
         shift = self._pending
         if self._history:
             belief.predict(shift)
-        belief.update(self.sensor.grid_likelihood(votes, x))
+        self._evidence.append(belief.update(self.sensor.grid_likelihood(votes, x)))
         marginal = belief.member_marginal()
         m, a = belief.best()
         conf = float(marginal[m])
@@ -159,6 +169,9 @@ class Recogniser:
             self._reason = "confident"
         elif len(self._history) + 1 >= self.budget:
             self._reason = "budget"
+        floor = self.sensor.model.evidence_floor
+        if self._reason is not None and floor is not None and self.evidence < floor:
+            self._reason = "unknown"
         elif not self._reachable:
             decision_shift = 0.0  # nowhere to turn: grasp again where it is
             self._pending = 0.0
@@ -198,4 +211,5 @@ class Recogniser:
             grasps=len(self._history),
             reason=self._reason or "in progress",
             history=tuple(self._history),
+            evidence=self.evidence,
         )

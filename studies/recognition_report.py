@@ -144,6 +144,7 @@ def _robustness_section(rob: dict[str, Any], out_dir: Path) -> Section:
         "mean grasps",
         "max grasps",
         "confident wrong %",
+        "unknown member %",
         "budget spent %",
     )
     rows = [
@@ -154,6 +155,7 @@ def _robustness_section(rob: dict[str, Any], out_dir: Path) -> Section:
             f"{r['mean_grasps']:.2f}",
             r["max_grasps"],
             f"{r['confident_wrong_pct']:.1f}",
+            f"{r['unknown_pct']:.1f}",
             f"{r['budget_spent_pct']:.1f}",
         ]
         for r in rob["results"]

@@ -139,7 +139,7 @@ def run_episodes(
             if not rec.done:
                 aoa = float(wrap_aoa(aoa + (rec.next_shift_deg or 0.0)))
         r = rec.result
-        ok_member = r.member == member_id
+        ok_member = r.member == member_id and r.reason != "unknown"  # recognised, not doubted
         ok_pair = ok_member and member.same_pose(r.aoa_deg, aoa)
         episodes.append(
             Episode(member_id, start, ok_member, ok_pair, r.grasps, r.reason, r.confidence)
@@ -161,6 +161,7 @@ def summarise(episodes: list[Episode]) -> dict[str, float]:
         "budget_spent_pct": 100.0 * float(np.mean([e.reason == "budget" for e in episodes])),
         "confident_wrong_pct": 100.0
         * float(np.mean([e.reason == "confident" and not e.correct_member for e in episodes])),
+        "unknown_pct": 100.0 * float(np.mean([e.reason == "unknown" for e in episodes])),
     }
 
 

@@ -3,9 +3,10 @@ dataset's grasps recognises, in closed loop with the info_gain policy, under the
 conditions it was trained at and under shifted ones (pose jitter x1.5 and x2, FSR noise x3,
 another simulated part), and members it never saw (each member of the set left out of
 the model in turn: every answer is then wrong, and the question is how often it is
-confidently wrong). Each condition gives member %, member + AoA %, mean and maximum
-grasps, the confident-wrong % (stopped at the confidence threshold on the wrong member)
-and a reliability table (stated confidence against observed accuracy).
+confidently wrong, and how often it says "unknown member"). Each condition gives member %,
+member + AoA %, mean and maximum grasps, the confident-wrong % (stopped at the confidence
+threshold on the wrong member), the unknown-member % and a reliability table (stated
+confidence against observed accuracy).
 """
 
 from __future__ import annotations

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -90,13 +91,14 @@ def test_preemption_mid_grasp_leaves_the_gripper_open(model: TactileModel) -> No
 
 
 def test_budget_exhaustion_fails_with_the_reason(model: TactileModel) -> None:
+    """(Blank frames fit no member: without the open-set check they spend the budget.)"""
     clock = SimClock()
     gripper = ScriptedGripper([Step(_frame(model, 0.0))], clock)
     out = _run(
         create_recognise_beam_subtree(budget=3, confidence=0.999999),
         clock,
         gripper=gripper,
-        model=model,
+        model=dataclasses.replace(model, evidence_floor=None),
     )
     assert out["status"] is Status.FAILURE
     assert out["failure"].startswith("grasp budget spent: 3 grasps")
@@ -130,3 +132,17 @@ def test_setup_names_what_is_missing(model: TactileModel) -> None:
         py_trees.trees.BehaviourTree(create_recognise_beam_subtree()).setup(
             gripper=ScriptedGripper([Step()], SimClock())
         )
+
+
+def test_a_member_the_model_does_not_know_can_end_unknown(
+    model: TactileModel, world: GraspWorld, catalogue: Catalogue
+) -> None:
+    """The set-1 model has no I-beam: here its grasps fit none of its members well enough
+    (the open-set check), and the subtree fails saying so, with the member held open."""
+    clock = SimClock()
+    gripper = SimGripper(world, [SimMember(catalogue.member("IPE80"), 90.0)], clock, seed=4)
+    out = _run(create_recognise_beam_subtree(), clock, gripper=gripper, model=model)
+    assert out["status"] is Status.FAILURE
+    assert str(out["failure"]).startswith("unknown member: 8 grasps fit no member the model knows")
+    assert model.evidence_floor is not None
+    assert f"below {model.evidence_floor:.2f}" in out["failure"]

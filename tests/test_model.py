@@ -65,6 +65,7 @@ def test_round_trip(model: TactileModel, ds: Dataset, tmp_path: Path) -> None:
     assert np.array_equal(back.classes, model.classes)
     assert np.array_equal(back.var, model.var)
     assert back.training == model.training
+    assert back.evidence_floor == model.evidence_floor is not None
     assert back.training["gripper"]["sha256"] == ds.meta.gripper["sha256"]
     # The same seed gives the same file.
     again = train_model(ds, n_trees=30, seed=1, n_jobs=2).save(tmp_path / "again.model")

@@ -245,7 +245,8 @@ def test_the_robustness_section_shifts_the_closed_loop_and_leaves_members_out(
     left_out = rob["results"][-1]
     assert left_out["episodes"] == rob["starts"]
     assert left_out["correct_member_pct"] == 0.0
-    assert left_out["confident_wrong_pct"] + left_out["budget_spent_pct"] == 100.0
+    ended = ("confident_wrong_pct", "unknown_pct", "budget_spent_pct")
+    assert sum(left_out[k] for k in ended) == pytest.approx(100.0)
     for r in rob["results"][:-1]:
         assert r["episodes"] == rob["starts"]
         assert sum(b["episodes"] for b in r["reliability"]) == r["episodes"]
@@ -253,3 +254,23 @@ def test_the_robustness_section_shifts_the_closed_loop_and_leaves_members_out(
     page = write_recognition_report(doc, tmp_path).read_text()
     assert "Robustness" in page
     assert (tmp_path / "reliability.png").exists()
+
+
+def test_the_open_set_check_follows_the_models_evidence_floor(small_model: TactileModel) -> None:
+    votes = small_model.forest.vote_fractions(small_model.mean[0])  # a typical grasp of class 0
+    reasons = {}
+    for floor in (None, 0.0):  # log-evidence is never above 0: a floor of 0 refuses all
+        rec = Recogniser(
+            SensorModel.of(dataclasses.replace(small_model, evidence_floor=floor)),
+            make_policy("fixed", step_deg=90.0),
+            budget=2,
+        )
+        rec.start()
+        while not rec.done:
+            rec.observe_votes(votes)
+        reasons[floor] = rec.result.reason
+        assert rec.result.evidence < 0.0
+    assert reasons[None] in ("confident", "budget")
+    assert reasons[0.0] == "unknown"
+    assert small_model.evidence_floor is not None
+    assert small_model.evidence_floor < 0.0
