@@ -248,6 +248,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="the simulated part the closed loop grasps with (default: the dataset's)",
     )
     p.add_argument(
+        "--train-also",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="DATASET",
+        help="train on every grasp of this dataset too (the same gripper at other conditions: "
+        "domain randomisation); repeat for several",
+    )
+    p.add_argument(
         "--robustness",
         action="store_true",
         help="also recognise (info_gain, closed loop) at shifted conditions: jitter x1.5 "

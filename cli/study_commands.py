@@ -39,6 +39,7 @@ def recognition(args: argparse.Namespace) -> int:
             args.closed_loop_gripper_serial,
         ),
         robustness=args.robustness,
+        train_also=args.train_also,
         confidence=args.confidence,
         budget=args.budget,
         seed=args.seed,

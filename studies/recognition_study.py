@@ -208,13 +208,15 @@ def run_recognition_study(
     stride: int = 1,
     conditions: Callable[[SimSettings], SimSettings] | None = None,
     robustness: bool = False,
+    train_also: Sequence[Path] = (),
 ) -> dict[str, Any]:
     """Train on part of each pair's grasps, then recognise from every starting pair (every
     ``stride``-th one, for quick runs): offline, replaying held-out grasps, and in closed
     loop, grasping in the simulator (by default only for a simulated dataset: the
     simulator cannot stand in for a real gripper), under the dataset's own settings or
-    those ``conditions`` makes of them. With ``robustness``, also the robustness study
-    (:mod:`studies.robustness`)."""
+    those ``conditions`` makes of them. Every grasp of the datasets ``train_also`` (of the
+    same gripper, at other conditions, say: domain randomisation) is trained on too. With
+    ``robustness``, also the robustness study (:mod:`studies.robustness`)."""
     ds = load_dataset(dataset)
     if closed_loop is None:
         closed_loop = ds.meta.simulated
@@ -233,7 +235,8 @@ def run_recognition_study(
             f"{ds.meta.grasps_per_aoa} grasps per pair cannot be split "
             f"{train_fraction:.0%} / {1 - train_fraction:.0%}"
         )
-    model = train_model(ds.subset(ds.grasp < n_train), seed=seed)
+    extra = [load_dataset(p) for p in train_also]
+    model = train_model([ds.subset(ds.grasp < n_train), *extra], seed=seed)
     if closed_loop:
         model.check_compatible(ds.meta)
         if ds.meta.gripper["sha256"] != gripper.sha256:
@@ -308,6 +311,10 @@ def run_recognition_study(
         "starts": len(starts),
         "calibration": {"vote_power": model.vote_power, "vote_floor": model.vote_floor},
         "closed_loop_settings": live.as_dict() if closed_loop else None,
+        "trained_also_on": [
+            {"dataset": str(p), "grasps": len(d), "settings": d.meta.settings}
+            for p, d in zip(train_also, extra, strict=True)
+        ],
         "results": [
             {"mode": mode, "policy": spec.label, **summarise(results[mode, s])}
             for mode in modes
@@ -324,8 +331,8 @@ def run_recognition_study(
         from trusstouch.studies.robustness import run_robustness
 
         doc["robustness"] = run_robustness(
-            ds, catalogue, gripper, live, seed, confidence, budget, stride, workers, scheduler,
-            progress,
+            ds, extra, catalogue, gripper, live, seed, confidence, budget, stride, workers,
+            scheduler, progress,
         )  # fmt: skip
     out_dir.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out_dir / "recognition.json", json.dumps(doc, indent=1))

@@ -12,6 +12,7 @@ confidence against observed accuracy).
 from __future__ import annotations
 
 import itertools
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -67,6 +68,7 @@ def reliability(episodes: list[Episode]) -> list[dict[str, float]]:
 
 def run_robustness(
     ds: Dataset,
+    extra: Sequence[Dataset],
     catalogue: Catalogue,
     gripper: GripperDescription,
     base: SimSettings,
@@ -78,19 +80,19 @@ def run_robustness(
     scheduler: str | None,
     progress: bool,
 ) -> dict[str, Any]:
-    """The robustness section of the recognition study (see the module's docstring)."""
+    """The robustness section of the recognition study (see the module's docstring); the
+    models are trained on ``ds`` and ``extra`` (the study's ``train_also``)."""
     target = catalogue.target_set(ds.meta.target_set)
     starts = [(m.id, a) for m, a in target.pairs() if m.id in ds.meta.members][::stride]
-    model = train_model(ds, seed=seed, n_jobs=1)
+    model = train_model([ds, *extra], seed=seed, n_jobs=1)
     jobs: list[Job] = [
         (name, model, starts[i::4], settings)
         for name, settings in conditions(base).items()
         for i in range(4)
     ]
     for member in ds.meta.members:
-        left_out = train_model(
-            ds.subset(ds.member != member), n_trees=LEFT_OUT_TREES, seed=seed, n_jobs=1
-        )
+        without = [d.subset(d.member != member) for d in (ds, *extra)]
+        left_out = train_model(without, n_trees=LEFT_OUT_TREES, seed=seed, n_jobs=1)
         own = [s for s in starts if s[0] == member]
         jobs.append((f"left out: {member}", left_out, own, base))
     results: dict[str, list[Episode]] = {}

@@ -232,8 +232,10 @@ def test_the_robustness_section_shifts_the_closed_loop_and_leaves_members_out(
         stride=12,
         conditions=lambda base: base.shifted(jitter=1.5),
         robustness=True,
+        train_also=(small,),  # (another dataset of the gripper: here the same one again)
     )
     assert doc["closed_loop_settings"]["jitter"]["lateral_mm"] == 4.5  # 1.5 x 3 mm
+    assert [d["grasps"] for d in doc["trained_also_on"]] == [576]
     rob = doc["robustness"]
     names = [r["condition"] for r in rob["results"]]
     assert names == [
