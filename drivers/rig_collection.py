@@ -29,6 +29,7 @@ from trusstouch.skills.dataset import (
     DatasetMeta,
     RigSource,
     Skipped,
+    read_meta,
     table_from_observations,
 )
 from trusstouch.skills.errors import InputError
@@ -161,8 +162,9 @@ def rig_collect(
     t0 = time.monotonic()
     store = PartStore(out, meta, with_series=False)
     if store.complete:
-        n = len(pairs) * grasps_per_aoa
-        return RigCollectionResult(store.out, n, 0, 0, len(pairs), len(pairs), 0.0)
+        skipped_before = len(read_meta(store.out).skipped)
+        n = len(pairs) * grasps_per_aoa - skipped_before
+        return RigCollectionResult(store.out, n, skipped_before, 0, len(pairs), len(pairs), 0.0)
     todo = store.missing(pairs)
     grasper = _Grasper(gripper, meta.layout, source.retries, grasp_timeout_s)
     bar = tqdm(
