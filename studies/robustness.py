@@ -113,7 +113,14 @@ def run_robustness(
             from distributed import as_completed
 
             with dask_client(workers, scheduler) as client:
-                futures = {client.submit(run_episodes, *args(j), pure=False): j for j in jobs}
+                models = {id(j[1]): j[1] for j in jobs}  # each model sent once, not per job
+                sent = dict(zip(models, client.scatter(list(models.values())), strict=True))
+                futures = {
+                    client.submit(
+                        run_episodes, *args((j[0], sent[id(j[1])], j[2], j[3])), pure=False
+                    ): j
+                    for j in jobs
+                }
                 for fut in as_completed(futures):
                     results.setdefault(futures[fut][0], []).extend(fut.result()[0])
                     bar.update()
