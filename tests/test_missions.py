@@ -459,7 +459,9 @@ def test_a_hostile_mission_file_is_one_clear_line(
     path.write_bytes(text.encode("latin-1"))
     start = time.perf_counter()
     assert main(["mission", "validate", str(path)]) == 2
-    assert time.perf_counter() - start < 1.0
+    # Not a speed target: an unbounded parse of these files takes minutes or never ends;
+    # bounded, they are refused in well under a second (10 s leaves room for a busy machine).
+    assert time.perf_counter() - start < 10.0
     [err] = capsys.readouterr().err.splitlines()
     assert err.startswith(f"trusstouch: error: {path}{expected}"), err
 
