@@ -2,6 +2,7 @@
 
     python bench/bench_missions.py [--model set3.model] [--seeds 50] [--generated 40]
                                    [--workers 2] [--out bench-missions]
+                                   [--only "seed 2" "tower 4" ...]
 
 Without ``--model``, set 3 is collected (10 grasps a pair) and a model trained on it.
 
@@ -11,7 +12,8 @@ Without ``--model``, set 3 is collected (10 grasps a pair) and a model trained o
 
 and for each group: missions complete, members recognised correctly (against the
 simulator's truth), the planning wall time per member (median, 95th percentile, worst) and
-the safety rule checked from each run's JSONL log. Runs go to ``--workers`` processes.
+the safety rule checked from each run's JSONL log. Runs go to ``--workers`` processes;
+``--only`` runs just the missions of those labels (as printed), to reproduce them.
 """
 
 from __future__ import annotations
@@ -122,6 +124,7 @@ def main() -> None:
     p.add_argument("--generated", type=int, default=40)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--out", type=Path, default=Path("bench-missions"))
+    p.add_argument("--only", nargs="+", metavar="LABEL", help='e.g. "seed 2" "tower 4"')
     args = p.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     if args.model is None:
@@ -129,6 +132,8 @@ def main() -> None:
         train_model(set3_dataset(None), seed=0, n_jobs=1).save(args.model)
     jobs = [("tower_inspection", f"seed {s}", str(MISSION), s) for s in range(args.seeds)]
     jobs += _generated(args.out, args.generated)
+    if args.only:
+        jobs = [j for j in jobs if j[1] in args.only]
     outcomes: list[Outcome] = []
     with ProcessPoolExecutor(args.workers) as pool:
         for o in pool.map(_run, [(*j, str(args.model)) for j in jobs]):
