@@ -69,6 +69,11 @@ SEARCHES_PER_STEP = 5
 look along its member (with OMPL's check budget, about 4 s in all) before it gives up. In
 the failing missions traced, a transfer solved at all was solved by the first or second
 search; each further way off costs the holds' inverse kinematics again (about 0.5 s)."""
+BOXED_IN = 3
+"""Failed joint-path searches from one backed-off start (over every step planned from it)
+after which it is taken as boxed in: steps from it take straight moves only. A hold whose
+every way out fails otherwise costs every step, shift and detour planned from it about 10 s
+to fail again."""
 REVERSED_SIGNS = np.array([1.0, -1.0, 1.0, 1.0, 1.0, -1.0, 1.0])
 """Joints read from the other end: the yaw joints, whose axis the half turn between the
 grippers keeps, change sign."""
@@ -188,6 +193,8 @@ class HoldPlanner:
         axis (m)."""
         self._tucked_at: dict[tuple[Placement, bytes], list[Vec]] = {}
         self._ahead: dict[tuple[Placement, Placement, bytes], bool] = {}
+        self._failed_from: dict[tuple[Placement, bytes], int] = {}
+        """(hold, backed-off start) -> joint-path searches from there that failed."""
         self._promised: dict[tuple[Placement, int, bytes], _Candidate] = {}
         """(hold, next member, backed-off start) -> the hold on the next member that a
         look-ahead found a way to from there: that step weighs it first."""
@@ -429,17 +436,30 @@ class HoldPlanner:
         # never taken.
         fallback: tuple[int, MovePlan] | None = None
         looked = 0
+        here = (root, start.tobytes())
+        boxed = self._failed_from.get(here, 0) >= BOXED_IN
         for c, p, approach in ordered:
             if self._searches_left <= 0:
                 break
+            seed = derived_seed(self.seed, "transfer", index, round(c.angle) % 360, attempt)
+            transfer = None
+            if boxed:  # straight moves only, tried before the look-ahead
+                transfer = self.motion.plan(
+                    start, approach[-1], free_set, seed, 0, self._tucks(root)
+                )
+                if transfer.path is None:
+                    continue
             grade = self._lookahead(c.q, p, root, then, looked < LOOKAHEADS)
             looked += int(grade > 0 and then is not None)
             if grade == 0 or (fallback is not None and grade <= fallback[0]):
                 continue  # a hold the other gripper cannot leave is a dead end: never
-            self._searches_left -= 1
-            seed = derived_seed(self.seed, "transfer", index, round(c.angle) % 360, attempt)
-            transfer = self.motion.plan(start, approach[-1], free_set, seed, vias=self._tucks(root))
+            if transfer is None:
+                self._searches_left -= 1
+                transfer = self.motion.plan(
+                    start, approach[-1], free_set, seed, vias=self._tucks(root)
+                )
             if transfer.path is None:
+                self._failed_from[here] = self._failed_from.get(here, 0) + 1
                 continue
             path = [*transfer.path, *approach[::-1][1:], c.q]
             plan = MovePlan(p, path, c.score, considered, ahead=grade == 2)
