@@ -11,6 +11,7 @@ import zenoh
 from trusstouch.drivers.node import GripperNode
 from trusstouch.drivers.protocol import ProtocolError, observation_to_json
 from trusstouch.drivers.serial_protocol import (
+    COMMAND_LETTERS,
     McuError,
     SerialFrameError,
     SerialLink,
@@ -19,7 +20,7 @@ from trusstouch.drivers.serial_protocol import (
 from trusstouch.sim.gripper_description import GripperDescription, load_gripper
 from trusstouch.skills.tactile import SensorLayout
 
-COMMANDS = {"grasp": "G", "release": "R", "status": "S", "calibrate": "C"}
+COMMANDS = dict(zip(("grasp", "release", "status", "calibrate"), COMMAND_LETTERS, strict=True))
 
 
 class SerialBridgeNode(GripperNode):

@@ -11,6 +11,8 @@ import numpy as np
 from trusstouch.skills.errors import InputError
 from trusstouch.skills.tactile import Observation, SensorLayout
 
+COMMAND_LETTERS = ("G", "R", "S", "C")
+"""Grasp, release, status, calibrate (docs/serial_protocol.md)."""
 GRASP_TIMEOUT_S = 3.0
 COMMAND_TIMEOUT_S = 1.0
 MAX_LINE = 256
@@ -179,6 +181,8 @@ class SerialLink:
                 )
             elif fields[0] == "K" and len(fields) == 3 and fields[1] == cmd:
                 return frame, _holding(cmd, fields[2], frame)
+            elif fields[0] == "K" and len(fields) == 3 and fields[1] in COMMAND_LETTERS:
+                continue  # a late answer to the command before (one refused mid-answer)
             else:
                 raise SerialFrameError(f"unexpected line {','.join(fields)!r}")
         raise SerialTimeout(f"no answer to {cmd!r} from the gripper's microcontroller in {limit} s")

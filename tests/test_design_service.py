@@ -265,7 +265,7 @@ def test_cancel_stops_a_design_in_the_middle_of_its_work(
         {"code": "cancelled", "message": "design 'slow' cancelled"},
     )
     assert not [p for p in progress if p["job"] == "slow" and p["state"] == "running"]
-    assert _ask(s, "status", {})[1]["running"] is None
+    _await(lambda: _ask(s, "status", {})[1]["running"] is None, timeout=5)  # process ended
     ok, answer = _ask(s, "design", _inverter("after-slow", max_iter=3), timeout=60)
     assert ok, answer  # the worker is free again
 
