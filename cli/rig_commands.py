@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import argparse
-import time
 
 from trusstouch.cli.serve_commands import tls_files
 from trusstouch.cli.sim_commands import stopped
+from trusstouch.drivers import keys
 from trusstouch.drivers.gripper_client import ZenohGripper
 from trusstouch.drivers.operator_rig import OperatorRig
 from trusstouch.drivers.rig_client import ZenohRig
 from trusstouch.drivers.rig_collection import rig_collect
-from trusstouch.drivers.session import open_session
+from trusstouch.drivers.session import open_session, wait_for_token
 from trusstouch.sim.gripper_description import load_gripper
 from trusstouch.skills.catalogue import load_catalogue
 from trusstouch.skills.dataset import RigSource
@@ -78,12 +78,9 @@ def collect_command(args: argparse.Namespace) -> int:
 
 
 def _wait_for(gripper: ZenohGripper, args: argparse.Namespace) -> None:
-    """Wait for the gripper's driver to be there (a session takes a moment to join)."""
-    deadline = time.monotonic() + DRIVER_WAIT_S
-    while not gripper.driver_alive(every_s=0.0):
-        if time.monotonic() > deadline:
-            raise ConnectionError(
-                f"no gripper driver {args.robot}/{args.gripper_id} answers on "
-                f"{', '.join(args.driver)}"
-            )
-        time.sleep(0.2)
+    """Wait for the gripper's driver to be there."""
+    token = keys.gripper_alive(args.robot, args.gripper_id)
+    if not wait_for_token(gripper.session, token, DRIVER_WAIT_S):
+        raise ConnectionError(
+            f"no gripper driver {args.robot}/{args.gripper_id} answers on {', '.join(args.driver)}"
+        )

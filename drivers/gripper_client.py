@@ -16,7 +16,7 @@ import zenoh
 
 from trusstouch.drivers import keys
 from trusstouch.drivers.protocol import ProtocolError, observation_from_json
-from trusstouch.drivers.session import Closeable, TlsFiles, open_session
+from trusstouch.drivers.session import Closeable, TlsFiles, open_session, token_alive
 from trusstouch.skills.gripper_interface import RequestState
 from trusstouch.skills.tactile import Observation
 
@@ -125,9 +125,7 @@ class ZenohGripper(Closeable):
         now = time.monotonic()
         if now - self._alive_checked >= every_s:
             self._alive_checked = now
-            token = keys.gripper_alive(self.robot, self.gripper_id)
-            replies = self.session.liveliness().get(token, timeout=1.0)
-            self._alive = any(r.ok is not None for r in replies)
+            self._alive = token_alive(self.session, keys.gripper_alive(self.robot, self.gripper_id))
         return self._alive
 
     def _request(self, op: str, body: dict[str, Any] | None = None) -> ZenohRequest:

@@ -4,7 +4,6 @@ protocol (``<rig>/rig/request/<op>``, docs/protocol.md)."""
 from __future__ import annotations
 
 import json
-import time
 from typing import Any
 
 import zenoh
@@ -12,6 +11,7 @@ import zenoh
 from trusstouch.drivers import keys
 from trusstouch.drivers.gripper_client import LOST, ZenohRequest
 from trusstouch.drivers.protocol import RigStateReply
+from trusstouch.drivers.session import wait_for_token
 from trusstouch.skills.catalogue import Member, wrap_aoa
 from trusstouch.skills.gripper_interface import RequestState
 from trusstouch.skills.rig_interface import AoaMode, CollectionStopped, PairSkipped
@@ -36,10 +36,6 @@ class ZenohRig:
     ) -> None:
         self.name, self.session, self.timeout_s = name, session, timeout_s
         self.mounted: str | None = None
-
-    def alive(self) -> bool:
-        replies = self.session.liveliness().get(keys.rig_alive(self.name), timeout=1.0)
-        return any(r.ok is not None for r in replies)
 
     def _query(self, op: str, body: dict[str, Any]) -> RigStateReply:
         replies = self.session.get(
@@ -79,8 +75,5 @@ class ZenohRig:
 
     def wait_alive(self, limit_s: float = 10.0) -> None:
         """Wait for the rig's driver (raise :class:`RigUnavailable` when it never comes)."""
-        deadline = time.monotonic() + limit_s
-        while not self.alive():
-            if time.monotonic() > deadline:
-                raise RigUnavailable(f"rig {self.name}: no driver answers (liveliness)")
-            time.sleep(0.1)
+        if not wait_for_token(self.session, keys.rig_alive(self.name), limit_s):
+            raise RigUnavailable(f"rig {self.name}: no driver answers (liveliness)")

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import abc
 import json
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -97,3 +98,19 @@ class Closeable(abc.ABC):
         tb: TracebackType | None,
     ) -> None:
         self.close()
+
+
+def token_alive(session: zenoh.Session, key: str, timeout_s: float = 1.0) -> bool:
+    """Whether a liveliness token is declared on ``key`` (its driver is there)."""
+    return any(r.ok is not None for r in session.liveliness().get(key, timeout=timeout_s))
+
+
+def wait_for_token(session: zenoh.Session, key: str, limit_s: float) -> bool:
+    """Whether the token on ``key`` appears within ``limit_s`` (a session that has just
+    opened takes a moment to join the router)."""
+    deadline = time.monotonic() + limit_s
+    while not token_alive(session, key):
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.1)
+    return True

@@ -38,9 +38,6 @@ class HangLoad:
     axial_n: float
     torque_nm: float
 
-    def scaled(self, fraction: float) -> HangLoad:
-        return HangLoad(self.axial_n * fraction, self.torque_nm * fraction)
-
 
 @dataclass(frozen=True)
 class RobotMass:
@@ -60,13 +57,6 @@ class RobotMass:
     @property
     def weight_n(self) -> float:
         return self.total_kg * GRAVITY
-
-    def hang(self, gravity_in_grip: np.ndarray, com_in_grip_m: np.ndarray) -> HangLoad:
-        """The load of hanging with gravity's direction and the centre of mass (from the
-        member axis at the grasp) given in the gripper's frame (z along the member)."""
-        force = self.weight_n * np.asarray(gravity_in_grip, dtype=np.float64)
-        torque = np.cross(np.asarray(com_in_grip_m, dtype=np.float64), force)
-        return HangLoad(float(abs(force[2])), float(abs(torque[2])))
 
 
 REFERENCE_COM_OFFSET_M = 0.02
