@@ -3,7 +3,8 @@
     <root BTCPP_format="4" main_tree_to_execute="inspect-one">
       <Trusstouch schema="trusstouch-mission/1" description="...">
         <World><Member member="L50x50x5" aoa_deg="40"/></World>
-        <!-- or <World tower="default"><Start member=.. at=.. angle_deg=../></World> -->
+        <!-- or <World tower="default" load_test="true"><Start member=.. at=..
+             angle_deg=../></World> -->
       </Trusstouch>
       <BehaviorTree ID="inspect-one">
         <Sequence name="Inspect">
@@ -125,6 +126,8 @@ def export_mission(data: Mapping[str, Any], skills: Mapping[str, Callable[..., A
             _attrs(etree.SubElement(element, "Member"), m)
         if "tower" in world:
             element.set("tower", str(world["tower"]))
+            if "load_test" in world:
+                element.set("load_test", str(world["load_test"]).lower())
             _attrs(etree.SubElement(element, "Start"), world["start"])
             if world.get("faults"):
                 _attrs(etree.SubElement(element, "Faults"), world["faults"])
@@ -313,6 +316,8 @@ class _Reader:
         world: dict[str, Any] = {}
         if "tower" in element.attrib:
             world["tower"] = str(element.get("tower"))
+        if "load_test" in element.attrib:
+            world["load_test"] = self.value(str(element.get("load_test")), None)
         members: list[dict[str, Any]] = []
         for child in _elements(element):
             key = {"Member": "members", "Start": "start", "Faults": "faults"}.get(str(child.tag))

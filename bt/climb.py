@@ -13,12 +13,15 @@ load and open the other gripper.
         │   └── Detour: climb a route of other members (``bt.route``), then move;
         │       when that move fails, detour again from there
         ├── Recognise the mapped member (the first look, else open and look again)
-        │   └── Recognise beam (``recognise_beam``), Hold securely: secure? or (open,
-        │       next approach, turn, grasp) x3, Is it the mapped member?
+        │   └── Recognise beam (``recognise_beam``), Hold securely: secure? and the load
+        │       test, or (open, next approach, turn, grasp, secure? and the load test) x3,
+        │       Is it the mapped member?
         ├── Transfer the load (open the other gripper, refused unless this one is secure)
         └── Record the step
 
-Set up with ``climber=`` (a :class:`Climber`), ``gripper=`` (its :class:`FreeGripper`),
+The load test (``Climber.test_load``) runs on a robot that load-tests its grasps: the
+arm shifts the robot's load onto the new grasp in stages, both grippers holding, and a grasp
+that slips is let go for another approach. Set up with ``climber=`` (a :class:`Climber`), ``gripper=`` (its :class:`FreeGripper`),
 ``clock=`` and ``model=``. On FAILURE ``/climb/failure`` says why and the robot still
 hangs on the gripper that held it.
 """
@@ -143,6 +146,29 @@ class TransferLoad(ClimberAction):
 
     def request_from(self, climber: Climber) -> Request:
         return climber.gripper(climber.root).release()
+
+
+class TestLoad(ClimberAction):
+    """Shift the robot's load onto the new grasp in stages and watch it slip or hold
+    (``Climber.test_load``); SUCCESS at once on a robot that does not load-test."""
+
+    def initialise(self) -> None:
+        assert self.climber is not None
+        self.skipped = not self.climber.load_tests
+        if not self.skipped:
+            super().initialise()
+
+    def update(self) -> Status:
+        if self.skipped:
+            self.feedback_message = "no load test: this robot trusts the rule on the readings"
+            return Status.SUCCESS
+        status = super().update()
+        if status is Status.FAILURE:
+            return self.fail(f"not secure: {self.feedback_message.removeprefix(self.name + ': ')}")
+        return status
+
+    def request_from(self, climber: Climber) -> Request:
+        return climber.test_load()
 
 
 class SafetyMonitor(py_trees.behaviour.Behaviour):
@@ -298,7 +324,8 @@ class RecordStep(StartStep):
 
 
 def _hold_securely(timeout_s: float) -> py_trees.behaviour.Behaviour:
-    """Secure? or (open, next reachable approach, turn, grasp again, secure?), three times."""
+    """Secure? and load-tested, or (open, next reachable approach, turn, grasp again,
+    secure? and load-tested), three times."""
     retry = py_trees.composites.Sequence(
         "Regrasp to hold",
         memory=True,
@@ -308,13 +335,15 @@ def _hold_securely(timeout_s: float) -> py_trees.behaviour.Behaviour:
             Rotate("Turn", timeout_s=timeout_s),
             Grasp("Grasp again", timeout_s=timeout_s),
             IsSecure("Secure now?"),
+            TestLoad("Load test again", timeout_s=timeout_s),
         ],
+    )
+    first = py_trees.composites.Sequence(
+        "Secure under load", memory=True, children=[IsSecure(), TestLoad("Load test", timeout_s)]
     )
     return py_trees.decorators.Retry(
         "Hold securely",
-        py_trees.composites.Selector(
-            "Secure or regrasp", memory=True, children=[IsSecure(), retry]
-        ),
+        py_trees.composites.Selector("Secure or regrasp", memory=True, children=[first, retry]),
         num_failures=HOLD_ATTEMPTS,
     )
 

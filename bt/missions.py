@@ -5,7 +5,8 @@
     world:                      # the embedded simulator: members in order, starting AoAs
       members: [{member: L50x50x5, aoa_deg: 40}]
       # or a tower to climb: tower: default (or a file), start: {member, at, angle_deg},
-      # and faults to inject into the robot's grasps: faults: {dead_fsr: 3, after_grasps: 4}
+      # faults to inject into the robot's grasps: faults: {dead_fsr: 3, after_grasps: 4},
+      # and load_test: true to load-test each new grasp before the other gripper opens
     tree:
       sequence:                 # or selector; memory is required, as in py_trees 2
         name: Inspect
@@ -124,6 +125,8 @@ class TowerWorld(Strict):
     tower: Annotated[str, Field(strict=True, min_length=1)]
     start: ClimbStart
     faults: Faults = Faults()
+    load_test: StrictBool = False
+    """The robot load-tests each new grasp before the other gripper may open."""
 
 
 def _world_kind(value: Any) -> str | None:
@@ -227,6 +230,8 @@ class Mission:
     start: ClimbStart | None = None
     faults: dict[str, int | bool] = field(default_factory=dict)
     """Faults to inject into the simulated robot's grasps (:class:`Faults`)."""
+    load_test: bool = False
+    """Whether the simulated robot load-tests each new grasp (``world.load_test``)."""
 
     @property
     def source(self) -> str:
@@ -319,6 +324,7 @@ def load_mission(path: str | Path, skills: dict[str, Callable[..., Any]] | None 
         world.tower if isinstance(world, TowerWorld) else None,
         world.start if isinstance(world, TowerWorld) else None,
         dict(data["world"].get("faults") or {}) if isinstance(world, TowerWorld) else {},
+        isinstance(world, TowerWorld) and world.load_test,
     )
 
 

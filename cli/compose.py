@@ -62,7 +62,13 @@ def run_mission(
             tower = load_tower(catalogue, mission.tower_path())
             s = mission.start
             with SimClimber(
-                tower, world, clock, (s.member, s.at, s.angle_deg), seed, faults
+                tower,
+                world,
+                clock,
+                (s.member, s.at, s.angle_deg),
+                seed,
+                faults,
+                load_test=mission.load_test,
             ) as climber:
                 drivers = {"climber": climber, "gripper": FreeGripper(climber)}
                 shown = _with_world(sinks, {"tower": tower_json(tower)}, climber.pose)

@@ -393,6 +393,12 @@ def build_parser() -> argparse.ArgumentParser:
         "world.faults: dead_fsr=PAD, slip, silent, after_grasps=N",
     )
     p.add_argument(
+        "--load-test",
+        action="store_true",
+        help="a tower mission: the robot load-tests each new grasp before the other gripper "
+        "opens (as world.load_test: true)",
+    )
+    p.add_argument(
         "--report",
         type=Path,
         metavar="DIR",

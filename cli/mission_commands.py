@@ -88,6 +88,7 @@ def validate(args: argparse.Namespace) -> int:
     world = f"{len(m.world)} simulated members"
     if m.start is not None:
         world = f"tower {m.tower}, {len(route_targets(m))} route members"
+        world += ", every new grasp load-tested" if m.load_test else ""
     faults = "".join(f", fault {k}={v}" for k, v in m.faults.items())
     print(f"{args.mission}: valid mission {m.name!r}, {nodes} behaviours, {world}{faults}")
     return 0
@@ -160,6 +161,13 @@ def run(args: argparse.Namespace) -> int:
     from trusstouch.skills.catalogue import load_catalogue
 
     mission = with_cli_faults(load_checked_mission(args.mission), args.fault)
+    if args.load_test:
+        if mission.start is None or args.driver:
+            raise InputError(
+                "--load-test is for tower missions on the embedded simulator (a robot over "
+                "zenoh load-tests as its own node was told)"
+            )
+        mission = dataclasses.replace(mission, load_test=True)
     if args.report and (mission.start is None or args.driver):
         raise InputError("--report is for tower missions on the embedded simulator")
     records: list[ClimbRecord] = []

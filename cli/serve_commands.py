@@ -113,7 +113,13 @@ def serve_climber(args: argparse.Namespace) -> int:
     return _serve(
         args,
         lambda session: ClimberNode(
-            session, tower, (s.member, s.at, s.angle_deg), args.robot, args.seed, args.real_time
+            session,
+            tower,
+            (s.member, s.at, s.angle_deg),
+            args.robot,
+            args.seed,
+            args.real_time,
+            mission.load_test,
         ),
         f"{args.robot}/climber (climbing robot on {tower.id}, grippers end0 and end1)",
     )

@@ -112,6 +112,13 @@ class ZenohClimber(Closeable):
     def map_member(self, member: str) -> str:
         return str(self._query("map", {"member": member})["profile"])
 
+    @property
+    def load_tests(self) -> bool:
+        return self._climber().load_tests
+
+    def test_load(self) -> ZenohRequest:
+        return self._request("load_test")
+
     def close(self) -> None:
         for g in self.ends:
             g.close()

@@ -1,7 +1,8 @@
 """The simulated climbing robot as a zenoh node: its two grippers speak the gripper
 protocol as ``end0`` and ``end1``, and the arm answers the climber requests (move the free
-gripper, reachable turns, state, the map, a route). Requests are carried out in simulated time: a
-reply comes when the motion is done (after its simulated duration with ``real_time``)."""
+gripper, reachable turns, state, the map, a route, a load test). Requests are carried out
+in simulated time: a reply comes when the motion is done (after its simulated duration with
+``real_time``)."""
 
 from __future__ import annotations
 
@@ -39,11 +40,12 @@ class ClimberNode(Closeable):
         robot: str = "sim-robot",
         seed: int = 0,
         real_time: bool = False,
+        load_test: bool = False,
     ) -> None:
         self.real_time = real_time
         self.clock = SimClock()
         self.world = GraspWorld(load_gripper())
-        self.climber = SimClimber(tower, self.world, self.clock, start, seed)
+        self.climber = SimClimber(tower, self.world, self.clock, start, seed, load_test=load_test)
         lock = threading.Lock()  # one PyBullet world behind both grippers and the arm
         arm: dict[str, Space] = {
             keys.climber_requests(robot): (parse_climber_request, self.control)
@@ -63,7 +65,12 @@ class ClimberNode(Closeable):
 
     def climber_state(self) -> dict[str, Any]:
         s = self.climber.state
-        return {"root": self.climber.root, "holding": list(s.holding), "secure": list(s.secure)}
+        return {
+            "root": self.climber.root,
+            "holding": list(s.holding),
+            "secure": list(s.secure),
+            "load_tests": self.climber.load_tests,
+        }
 
     def finish(self, req: TimedRequest) -> TimedRequest:
         """Carry a request out: its simulated time passes (and real time, if asked)."""
@@ -94,6 +101,8 @@ class ClimberNode(Closeable):
         elif op == "route":
             avoid = [(str(a), str(b)) for a, b in body.get("avoid", [])]
             out["route"] = c.plan_route(str(body["goal"]), avoid)
+        elif op == "load_test":
+            self.finish(c.test_load())
         elif op == "reachable":
             out["shifts"] = c.reachable_shifts()
         elif op == "map":

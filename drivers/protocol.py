@@ -168,6 +168,7 @@ CLIMBER_REQUESTS: Mapping[str, type[Payload]] = {
     "state": NoArguments,
     "map": MapMember,
     "route": Route,
+    "load_test": NoArguments,
 }
 DESIGNER_REQUESTS: Mapping[str, type[Payload] | None] = {
     "design": None,  # a design request: DesignRequest.from_dict validates it
@@ -229,8 +230,8 @@ def parse_rig_request(op: str, payload: bytes | None) -> dict[str, Any]:
 
 def parse_climber_request(op: str, payload: bytes | None) -> dict[str, Any]:
     """Validate a climbing-robot request: move ``{"member", "t", "tolerance"?, "then"?}``,
-    shift ``{"member", "t"}``, map ``{"member"}``, route ``{"goal", "avoid"?}``, reachable
-    and state ``{}`` (members are checked against the node's tower)."""
+    shift ``{"member", "t"}``, map ``{"member"}``, route ``{"goal", "avoid"?}``, reachable,
+    state and load_test ``{}`` (members are checked against the node's tower)."""
     return _parse(CLIMBER_REQUESTS, "climber ", op, payload)
 
 
@@ -266,6 +267,8 @@ class ClimberStateReply(Strict):
     root: Literal[0, 1]
     holding: tuple[StrictBool, StrictBool]
     secure: tuple[StrictBool, StrictBool]
+    load_tests: StrictBool = False
+    """Whether a grasp is secure only once it has carried the robot's load."""
 
 
 class RigStateReply(Strict):

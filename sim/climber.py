@@ -32,17 +32,24 @@ from trusstouch.sim.hold_planner import (
     PlanFailure,
     Ring,
 )
+from trusstouch.sim.holding import RobotMass, hang_load
+from trusstouch.sim.load_capacity import LoadCapacity
 from trusstouch.sim.secure_rates import SecureRates
 from trusstouch.sim.sim_gripper import RELEASE_S
 from trusstouch.sim.tower_graph import hold_route
 from trusstouch.sim.truss import Tower, TrussMember, TrussWorld
-from trusstouch.skills.catalogue import wrap_aoa
-from trusstouch.skills.climbing_safety import ClimbState, secure_grasp
+from trusstouch.skills.catalogue import Member, wrap_aoa
+from trusstouch.skills.climbing_safety import LOAD_STAGES, ClimbState, secure_grasp
 from trusstouch.skills.gripper_interface import TimedRequest
 from trusstouch.skills.seeds import seed_stream
 from trusstouch.skills.tactile import Observation
 
 log = logging.getLogger(__name__)
+
+LOAD_STAGE_S = 1.0
+"""The arm shifts each stage of a load test onto the new grasp over this long."""
+SLIP_FRICTION = 0.1
+"""The ``slip`` fault under a load test: the member keeps a tenth of its friction."""
 
 
 @dataclass(frozen=True)
@@ -52,7 +59,9 @@ class ClimberFaults:
     dead_fsr: int | None = None
     """This pad's wire is open: the firmware reports it out of range (-1)."""
     slip: bool = False
-    """The member slides through the fingers: the actuator runs to the end of its stroke."""
+    """The member slides through the fingers: under the load test, a slippery member (its
+    grasp reads as usual); a robot that does not load-test sees it only as the fingers
+    close (the actuator runs to the end of its stroke)."""
     silent: bool = False
     """The driver stops answering grasps."""
     after_grasps: int = 0
@@ -69,6 +78,21 @@ class Hold:
     """The true section AoA of the holding grasp (before the grasp's pose jitter)."""
     position: tuple[float, float, float]
     sim_s: float
+
+
+@dataclass(frozen=True)
+class LoadRecord:
+    """One load test of a new grasp: the load of the robot's pose on it, the largest
+    fraction of that it carried (up to twice), and the verdict."""
+
+    member: str
+    profile: str
+    aoa_deg: float
+    axial_n: float
+    torque_nm: float
+    margin: float
+    held: bool
+    reason: str
 
 
 @dataclass(frozen=True)
@@ -98,6 +122,8 @@ class SimClimber:
         faults: ClimberFaults | None = None,
         geometry: ArmGeometry | None = None,
         planner: str | None = None,
+        load_test: bool = False,
+        robot: RobotMass | None = None,
     ) -> None:
         self.tower = tower
         self.names = [m.name for m in tower.members]
@@ -105,15 +131,30 @@ class SimClimber:
         self.clock = clock
         self.seed = seed
         self.faults = faults or ClimberFaults()
+        self.robot = robot or RobotMass()
+        self._load_test = load_test
         self.truss = TrussWorld(tower)
         self.arm = Arm(self.truss, geometry)
         rates = SecureRates(grasp_world)
+        capacity = LoadCapacity(grasp_world) if load_test else None
         for profile in {m.member.id: m.member for m in tower.members}.values():
             rates.table(profile)  # measured once, before the climb (cached per process)
-        self.planner = HoldPlanner(tower, self.arm, grasp_world.gripper, rates, seed, planner)
+            if capacity is not None:
+                capacity.table(profile)
+        self.planner = HoldPlanner(
+            tower, self.arm, grasp_world.gripper, rates, seed, planner, capacity, self.robot
+        )
         self._root = 0
         self._holding = [True, False]
         self._secure = [True, False]
+        self._by_rule = [True, False]
+        """Per end: whether its grasp is secure by the rule on its readings."""
+        self._grasped: list[tuple[Member, float, np.random.SeedSequence, bool] | None] = [
+            None,
+            None,
+        ]
+        """Per end: the grasp it holds (member, AoA, seed, slippery), to load-test it."""
+        self.loads: list[LoadRecord] = []
         name, t, angle = start
         self.at: list[Placement | None] = [Placement(self._index(name), t, float(angle)), None]
         """Per end: where its gripper is at a member, or None (parked)."""
@@ -326,19 +367,73 @@ class SimClimber:
             return TimedRequest(self.clock, now, error="the gripper is not at a member")
         tm: TrussMember = self.tower.members[here.member]
         seed = seed_stream(self.seed, "grasp", here.member, self.grasps)
-        obs = self._inject(self.world.grasp(tm.member, tm.section_aoa(here.angle_deg), seed))
-        silent = self.faults.silent and self.grasps >= self.faults.after_grasps
+        aoa = tm.section_aoa(here.angle_deg)
+        obs = self._inject(self.world.grasp(tm.member, aoa, seed))
+        faulty = self.grasps >= self.faults.after_grasps
+        silent = self.faults.silent and faulty
+        slippery = self.faults.slip and faulty and self._load_test
         self.grasps += 1
 
         def closed() -> None:
             self._holding[end] = True
-            self._secure[end] = secure_grasp(obs, self.world.gripper.pad_names)[0]
+            self._by_rule[end] = secure_grasp(obs, self.world.gripper.pad_names)[0]
+            self._secure[end] = self._by_rule[end] and not self._load_test
+            self._grasped[end] = (tm.member, aoa, seed, slippery)
 
         def opened() -> None:
-            self._holding[end] = self._secure[end] = False
+            self._let_go(end)
 
         done_at = float("inf") if silent else now + (obs.sim_time_s or 0.0)
         return TimedRequest(self.clock, done_at, closed, opened, observation=obs)
+
+    def _let_go(self, end: int) -> None:
+        self._holding[end] = self._secure[end] = self._by_rule[end] = False
+        self._grasped[end] = None
+
+    @property
+    def load_tests(self) -> bool:
+        return self._load_test
+
+    def test_load(self) -> TimedRequest:
+        now = self.clock()
+        free = 1 - self._root
+        grasped = self._grasped[free]
+        if not self._load_test:
+            return TimedRequest(self.clock, now, error="this robot does not load-test grasps")
+        if not self._holding[free] or grasped is None:
+            return TimedRequest(self.clock, now, error="the free gripper holds no member")
+        if not self._by_rule[free]:
+            return TimedRequest(self.clock, now, error="not secure by its readings: no load test")
+        member, aoa, seed, slippery = grasped
+        tm = self.tower.members[self._at(free).member]
+        load = hang_load(self.arm.joint_positions(), self.robot, tm.start, tm.axis)
+        self.world.grasp(member, aoa, seed)  # the same grasp again: the world keeps only the last
+        result = self.world.load_test(load, SLIP_FRICTION if slippery else 1.0)
+        failed = next((f for f in LOAD_STAGES if result.margin < f), None)
+        carried = f"{load.axial_n:+.1f} N along {tm.name}, {load.torque_nm:+.2f} N m about it"
+        if failed is None:
+            why = f"held under load: {result.margin:.2f} of the robot's ({carried})"
+        else:
+            why = (
+                f"slipped under load at {failed:.0%} of the robot's on {tm.name} "
+                f"({result.reason}; {carried}): the load is back on the old grasp"
+            )
+        self.loads.append(
+            LoadRecord(
+                tm.name, member.id, aoa, load.axial_n, load.torque_nm, result.margin,
+                failed is None, why,
+            )
+        )  # fmt: skip
+        log.info("load test on %s: %s", tm.name, why)
+        stages = LOAD_STAGES.index(failed) + 1 if failed is not None else len(LOAD_STAGES)
+
+        def carried_all() -> None:
+            self._secure[free] = True
+
+        done_at = now + stages * LOAD_STAGE_S
+        if failed is not None:
+            return TimedRequest(self.clock, done_at, error=why)
+        return TimedRequest(self.clock, done_at, on_done=carried_all)
 
     def _inject(self, obs: Observation) -> Observation:
         f = self.faults
@@ -346,7 +441,7 @@ class SimClimber:
             return obs
         fsr = np.asarray(obs.fsr).copy()
         enc = np.asarray(obs.encoder_mm).copy()
-        if f.slip:
+        if f.slip and not self._load_test:
             stroke = self.world.gripper.actuator.stroke
             fsr = (fsr * 0.1).astype(fsr.dtype)
             enc[1:] = stroke
@@ -363,7 +458,7 @@ class SimClimber:
         was_root = end == self._root and self._holding[end]
 
         def opened() -> None:
-            self._holding[end] = self._secure[end] = False
+            self._let_go(end)
             if was_root:
                 self.reroot()
 

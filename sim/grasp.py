@@ -345,13 +345,16 @@ class GraspWorld:
             load_stroke_change_mm=None if hold is None else hold.stroke_change_mm,
         )
 
-    def load_test(self, load: HangLoad) -> HoldResult:
+    def load_test(self, load: HangLoad, friction_scale: float = 1.0) -> HoldResult:
         """Load the grasp :meth:`grasp` just made as the robot hanging on it would, ramped
         to ``RAMP_TO`` times ``load`` (:mod:`sim.holding`); the gripper is pinned again
-        after, where the test left it (the next grasp builds a new one)."""
-        cl, palm = self.client, self.body.body
+        after, where the test left it (the next grasp builds a new one). ``friction_scale``
+        below 1 is a slippery member (grease, ice: the ``slip`` fault) for this test only."""
+        cl, palm, member = self.client, self.body.body, self._member_body
         limits = self.gripper.holding
-        axis_point, _ = pb.getBasePositionAndOrientation(self._member_body, physicsClientId=cl)
+        axis_point, _ = pb.getBasePositionAndOrientation(member, physicsClientId=cl)
+        friction = pb.getDynamicsInfo(member, -1, physicsClientId=cl)[1]
+        pb.changeDynamics(member, -1, lateralFriction=friction * friction_scale, physicsClientId=cl)
         pb.removeConstraint(self.body.pin, physicsClientId=cl)
         carriage = Carriage(cl, palm, np.asarray(axis_point))
         try:
@@ -386,6 +389,7 @@ class GraspWorld:
                     margin = f
         finally:
             carriage.remove()
+            pb.changeDynamics(member, -1, lateralFriction=friction, physicsClientId=cl)
             self.body = replace(self.body, pin=pin_palm(cl, palm))
         held = margin >= 1.0
         if settle[1] > limits.max_settle_deg:

@@ -27,6 +27,8 @@ import numpy as np
 from trusstouch.sim.arm import TIP, Arm, Pose, Vec
 from trusstouch.sim.grasp import APPROACH_PRELOAD_MM, approach_offset_mm
 from trusstouch.sim.gripper_description import GripperDescription
+from trusstouch.sim.holding import RobotMass, hang_load
+from trusstouch.sim.load_capacity import LoadCapacity
 from trusstouch.sim.motion import JointPlanner
 from trusstouch.sim.secure_rates import SecureRates
 from trusstouch.sim.truss import Tower
@@ -101,6 +103,9 @@ DISTINCT_RAD = np.deg2rad(30.0)
 nearer than that sit on the same side of the truss)."""
 CLEARANCE_M = 0.06
 """Clearance beyond this no longer improves a hold's score."""
+LOAD_WEIGHT = 2.0
+"""A hold whose grasp the robot's load would take whole costs as much as two tolerances'
+distance from the preferred ``t`` (with load tests; holds it would overload go last)."""
 
 
 class FailureKind(enum.Enum):
@@ -169,6 +174,8 @@ class _Candidate:
     angle: float
     q: Vec
     score: float
+    load_use: float = 0.0
+    """The fraction of the grasp's load capacity the robot hanging there takes."""
 
 
 class HoldPlanner:
@@ -182,8 +189,12 @@ class HoldPlanner:
         rates: SecureRates,
         seed: int = 0,
         planner: str | None = None,
+        capacity: LoadCapacity | None = None,
+        robot: RobotMass | None = None,
     ) -> None:
         self.tower, self.arm, self.gripper, self.rates = tower, arm, gripper, rates
+        self.capacity, self.robot = capacity, robot or RobotMass()
+        """With a capacity (a robot that load-tests), holds are weighed by their load."""
         self.seed = seed
         self.motion = JointPlanner(arm) if planner is None else JointPlanner(arm, planner)
         self._searches_left = SEARCHES_PER_STEP
@@ -367,9 +378,22 @@ class HoldPlanner:
                 motion = float(np.abs(q - start).max())
                 clearance = self._clearance(q, near)
                 score = pre + motion / MOTION_RAD + 2.0 * (CLEARANCE_M - clearance) / CLEARANCE_M
-                candidates.append(_Candidate(tt, angle, q, score))
+                use = self._load_use(q, index, angle)
+                score += LOAD_WEIGHT * min(use, 2.0)
+                candidates.append(_Candidate(tt, angle, q, score, use))
         candidates.sort(key=lambda c: (c.score, c.t, c.angle))
         return len(ranked), candidates
+
+    def _load_use(self, q: Vec, index: int, angle: float) -> float:
+        """The fraction of its grasp's capacity the hold at ``q`` on member ``index`` takes
+        once the robot hangs on it (0 without a capacity to weigh it by)."""
+        if self.capacity is None:
+            return 0.0
+        tm = self.tower.members[index]
+        with self.arm.kept():
+            self.arm.set_joints(q)
+            load = hang_load(self.arm.joint_positions(), self.robot, tm.start, tm.axis)
+        return self.capacity.use(tm.member, tm.section_aoa(angle), load)
 
     def _plan_from(
         self,
@@ -417,12 +441,13 @@ class HoldPlanner:
                 FailureKind.NO_APPROACH, name, step, f"{len(candidates)} holds tried"
             )
         free_set = self.allowed(root, None)
-        # Those with a path known (a look-ahead's) or a straight joint move first, then by
-        # score; a hold from which the next step cannot start is kept only in case no other
-        # has a path.
+        # Those the robot's load would not overload, then those with a path known (a
+        # look-ahead's) or a straight joint move first, then by score; a hold from which
+        # the next step cannot start is kept only in case no other has a path.
         ordered = sorted(
             viable,
             key=lambda v: (
+                v[0].load_use > 1.0,
                 v[0] is not promised,
                 not (
                     self.motion.known(start, v[2][-1], free_set)

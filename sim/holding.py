@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pybullet as pb
+from numpy.typing import NDArray
 
 GRAVITY = 9.81
 SETTLE_S = 0.05
@@ -60,6 +61,27 @@ class RobotMass:
 
 
 REFERENCE_COM_OFFSET_M = 0.02
+
+
+def hang_load(
+    chain: NDArray[np.float64],
+    robot: RobotMass,
+    axis_point: NDArray[np.float64],
+    axis: NDArray[np.float64],
+) -> HangLoad:
+    """What the tip gripper's grasp carries once the robot hangs on it alone, posed as
+    ``chain`` (``Arm.joint_positions``: the root palm, the seven joints, the tip palm): the
+    arm's mass spread over its joints, the other gripper's at its palm, the payload at the
+    elbow. The force along ``axis`` (the member axis, as the palm frame's z) and the torque
+    of the weight about the member's axis line through ``axis_point``."""
+    masses = np.zeros(len(chain))
+    masses[0] = robot.gripper_kg
+    masses[1:-1] = robot.arm_kg / (len(chain) - 2)
+    masses[len(chain) // 2] += robot.payload_kg
+    weight = np.array([0.0, 0.0, -GRAVITY])
+    arms = chain - np.asarray(axis_point)
+    torque = np.cross(arms, masses[:, None] * weight).sum(axis=0)
+    return HangLoad(float(masses.sum() * weight @ axis), float(torque @ axis))
 
 
 def reference_load(robot: RobotMass | None = None) -> HangLoad:

@@ -65,6 +65,19 @@ class Climber(Protocol):
         """The catalogue profile the robot's map (the tower's drawings) gives ``member``."""
         ...
 
+    @property
+    def load_tests(self) -> bool:
+        """Whether this robot load-tests a new grasp before the other gripper may open:
+        then a grasp is secure only once it has carried the robot's load (``test_load``)."""
+        ...
+
+    def test_load(self) -> Request:
+        """Shift the robot's load onto the free gripper's grasp in stages (``LOAD_STAGES``),
+        both grippers holding, and watch it; the request fails "slipped under load: ..."
+        at the first stage the grasp does not carry, and the load goes back to the old
+        grasp. After the last stage the grasp reports secure."""
+        ...
+
 
 class FreeGripper:
     """The free end's gripper, whichever end that is now (a :class:`Gripper`)."""

@@ -48,6 +48,12 @@ def secure_grasp(
     return True, f"secure: {len(pressing)} pads pressing, stalled at {stall:.1f} mm"
 
 
+LOAD_STAGES = (0.3, 1.0)
+"""A load test shifts these fractions of the robot's load onto a new grasp in turn, both
+grippers holding: a grasp that slips at the first stage has slipped under a load the old
+grasp still carries (as a climber weights a new hold before trusting it)."""
+
+
 @dataclass
 class ClimbState:
     """What the safety rule needs to know of the two grippers."""

@@ -202,3 +202,14 @@ def test_a_tree_written_in_bt_cpp_style_runs_in_our_runner(small_model: TactileM
     assert result.status == "SUCCESS", result.reason
     assert result.results["/inspection/member_1"] == "L50x50x5"
     assert result.results["/inspection/member_2"] == "SHS50x50x4"
+
+
+def test_a_load_testing_world_survives_yaml_xml_yaml(tmp_path: Path) -> None:
+    source = Path(__file__).parents[1] / "missions" / "tower_inspection.yaml"
+    yaml_file = tmp_path / "m.yaml"
+    yaml_file.write_text(source.read_text().replace("world:\n", "world:\n  load_test: true\n", 1))
+    xml = tmp_path / "m.xml"
+    xml.write_text(_export(yaml_file))
+    assert 'load_test="true"' in xml.read_text()
+    assert load_mission(xml).load_test
+    assert load_mission(xml).document.data == load_mission(yaml_file).document.data

@@ -5,8 +5,10 @@ reason; and over randomised runs the robot is never without a holding gripper.""
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import py_trees
@@ -56,17 +58,20 @@ def _run(
     faults: ClimberFaults | None = None,
     seed: int = 0,
     stop_at_tick: int | None = None,
+    stop_when: Callable[[SimClimber], bool] = lambda climber: False,
+    **robot: Any,
 ) -> tuple[RunResult, SimClimber, Watch]:
     mission = load_mission(MISSION)
     assert mission.start is not None
     tower = load_tower(catalogue, mission.tower_path())
     clock = SimClock()
     s = mission.start
-    climber = SimClimber(tower, world, clock, (s.member, s.at, s.angle_deg), seed, faults)
+    climber = SimClimber(tower, world, clock, (s.member, s.at, s.angle_deg), seed, faults, **robot)
     watch = Watch(climber)
 
     def abort() -> str | None:
-        return "operator" if stop_at_tick is not None and watch.ticks >= stop_at_tick else None
+        ticks_up = stop_at_tick is not None and watch.ticks >= stop_at_tick
+        return "operator" if ticks_up or stop_when(climber) else None
 
     drivers = {"climber": climber, "gripper": FreeGripper(climber)}
     result = tick_mission(
@@ -207,3 +212,28 @@ def test_transfer_is_refused_before_asking_when_the_free_gripper_is_not_secure(
         assert "denied: gripper 0 holds the robot" in leaf.feedback_message
         assert climber.denied == 0  # refused by the tree: the robot was never asked
         assert climber.state.holding == (True, False)
+
+
+def test_with_load_tests_the_robot_moves_only_onto_grasps_that_carried_it(
+    world: GraspWorld, catalogue: Catalogue, small_model: TactileModel
+) -> None:
+    def seen_both(c: SimClimber) -> bool:
+        return len({r.held for r in c.loads}) == 2
+
+    result, climber, watch = _run(
+        world, catalogue, small_model, stop_when=seen_both, load_test=True
+    )
+    try:
+        assert watch.ticks >= result.ticks  # the climbing rule held on every tick
+        assert climber.denied == 0
+        held = [r.member for r in climber.loads if r.held]
+        slipped = [r for r in climber.loads if not r.held]
+        assert held  # the robot (2 kg) hung on some holds of the test tower ...
+        assert slipped  # ... and others slipped under it, each before the old grasp opened
+        # Every member the robot came to hang on had carried its load first.
+        assert [h.member for h in climber.holds[1:]] == held
+        assert climber.state.holding[climber.root]
+        if result.status == "FAILURE":
+            assert result.reason.startswith("not secure:"), result.reason
+    finally:
+        climber.close()

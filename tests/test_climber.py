@@ -13,6 +13,7 @@ from trusstouch.sim.arm import Arm, Pose
 from trusstouch.sim.climber import ClimberFaults, SimClimber
 from trusstouch.sim.grasp import GraspWorld
 from trusstouch.sim.hold_planner import REVERSED_SIGNS, FailureKind, MovePlan, PlanFailure
+from trusstouch.sim.holding import RobotMass, hang_load
 from trusstouch.sim.sim_gripper import SimClock
 from trusstouch.sim.truss import Tower, TrussWorld, load_tower
 from trusstouch.skills.catalogue import Catalogue
@@ -212,3 +213,70 @@ def test_injected_faults(tower: Tower, world: GraspWorld, faults: ClimberFaults)
         assert "denied" in str(_finish(c.gripper(c.root).release(), clock).error)
     finally:
         c.close()
+
+
+HALF = RobotMass(arm_kg=0.6, gripper_kg=0.25, payload_kg=0.15)
+"""A robot the gripper carries on the test tower's first horizontal (at a hold the planner
+chooses for its load): 1.0 kg, where the robot's 2.0 kg slips at every hold there."""
+
+
+@pytest.mark.parametrize(
+    ("robot", "faults", "holds"),
+    [
+        (RobotMass(), None, False),
+        (HALF, None, True),
+        (HALF, ClimberFaults(slip=True), False),
+    ],
+    ids=["the-robot-on-a-horizontal", "a-robot-of-half-the-mass", "a-slippery-member"],
+)
+def test_a_new_grasp_is_secure_only_once_it_has_carried_the_load(
+    tower: Tower, world: GraspWorld, robot: RobotMass, faults: ClimberFaults | None, holds: bool
+) -> None:
+    clock = SimClock()
+    c = SimClimber(tower, world, clock, START, seed=3, faults=faults, load_test=True, robot=robot)
+    try:
+        assert c.load_tests
+        assert "holds no member" in str(_finish(c.test_load(), clock).error)
+        _finish(c.move_free("h1.0", 0.2), clock)
+        free, root = 1 - c.root, c.root
+        grasp = _finish(c.gripper(free).grasp(), clock)
+        assert grasp.observation is not None
+        assert secure_grasp(grasp.observation, c.world.gripper.pad_names)[0]  # the readings
+        assert not c.state.secure[free]  # ... are not enough: the load has not been on it
+        assert "denied" in str(_finish(c.gripper(root).release(), clock).error)
+        started = clock.now
+        test = _finish(c.test_load(), clock)
+        record = c.loads[-1]
+        assert record.member == "h1.0"
+        assert record.held == holds
+        assert abs(record.axial_n) < 1.0  # a horizontal: the weight acts about it, not along
+        if holds:
+            assert test.state is RequestState.DONE, test.error
+            assert record.margin >= 1.0
+            assert c.state.secure[free]
+            assert _finish(c.gripper(root).release(), clock).state is RequestState.DONE
+            assert c.root == free
+        else:
+            assert test.state is RequestState.FAILED
+            stages = 1 if record.margin < 0.3 else 2  # it slipped at 30 %, or between it and 100
+            assert str(test.error).startswith(f"slipped under load at {(0.3, 1.0)[stages - 1]:.0%}")
+            assert record.margin < 1.0
+            assert clock.now - started == pytest.approx(stages * 1.0, abs=0.06)
+            assert not c.state.secure[free]
+            assert c.state.holding[root]  # the old grasp still carries the robot
+    finally:
+        c.close()
+
+
+def test_the_robots_load_on_a_grasp() -> None:
+    """The weight's torque about a horizontal member is the weight times the centre of mass's
+    horizontal offset from the member's axis; along a vertical one it is all axial."""
+    chain = np.zeros((9, 3))
+    chain[:, 0] = 0.1  # every mass 10 cm beside the axis (y) through the origin
+    robot = RobotMass()
+    flat = hang_load(chain, robot, np.zeros(3), np.array([0.0, 1.0, 0.0]))
+    assert flat.axial_n == pytest.approx(0.0)
+    assert abs(flat.torque_nm) == pytest.approx(robot.weight_n * 0.1)
+    upright = hang_load(chain, robot, np.zeros(3), np.array([0.0, 0.0, 1.0]))
+    assert upright.axial_n == pytest.approx(-robot.weight_n)
+    assert upright.torque_nm == pytest.approx(0.0)

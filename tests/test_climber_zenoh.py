@@ -32,7 +32,7 @@ TOWER = MISSION.parent / "small_tower.yaml"
 class ClimberProcess(Node):
     """`trusstouch serve climber` in a subprocess, as a router on a loopback port."""
 
-    def __init__(self, port: int) -> None:
+    def __init__(self, port: int, mission: Path = MISSION) -> None:
         super().__init__(port)
         self.cmd = [
             sys.executable,
@@ -43,7 +43,7 @@ class ClimberProcess(Node):
             "--listen",
             self.endpoint,
             "--mission",
-            str(MISSION),
+            str(mission),
         ]
 
 
@@ -93,6 +93,37 @@ def test_the_climber_node_refuses_what_it_must(node: ClimberProcess) -> None:
             err = json.loads(replies[0].err.payload.to_string())
             assert err["code"] in ("bad_payload", "bad_value", "unknown_op")
             assert (err["code"] == "unknown_op") == (op == "fly")
+
+
+def test_a_load_test_over_zenoh(tmp_path: Path) -> None:
+    """A robot told to load-test (the mission's ``world.load_test``) reports a new grasp
+    secure only after it carried the load, and says why when it slipped."""
+    text = MISSION.read_text().replace("tower: small_tower.yaml", f"tower: {TOWER}")
+    mission = tmp_path / "mission.yaml"
+    mission.write_text(text.replace("world:\n", "world:\n  load_test: true\n", 1))
+    assert load_mission(mission).load_test
+    node = ClimberProcess(_free_port(), mission).start()
+    try:
+        with ZenohClimber(connect=[node.endpoint], timeout_s=30.0) as climber:
+            assert climber.load_tests
+            early = climber.test_load()
+            assert _wait(early) is RequestState.FAILED
+            assert "the free gripper holds no member" in str(early.error)
+            assert _wait(climber.move_free("h1.0", 0.2), 60.0) is RequestState.DONE
+            assert _wait(climber.gripper(1).grasp(), 30.0) is RequestState.DONE
+            assert climber.state.holding == (True, True)
+            assert climber.state.secure == (True, False)  # not before the load test
+            test = climber.test_load()
+            if _wait(test, 30.0) is RequestState.DONE:
+                assert climber.state.secure == (True, True)
+            else:
+                assert "slipped under load at" in str(test.error)
+                assert climber.state.secure == (True, False)
+                refused = climber.gripper(0).release()
+                assert _wait(refused) is RequestState.FAILED
+                assert "denied" in str(refused.error)
+    finally:
+        assert "requests served" in node.stop()
 
 
 def test_serve_climber_needs_a_tower_mission(tmp_path: Path) -> None:
