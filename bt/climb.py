@@ -21,9 +21,9 @@ load and open the other gripper.
 
 The load test (``Climber.test_load``) runs on a robot that load-tests its grasps: the
 arm shifts the robot's load onto the new grasp in stages, both grippers holding, and a grasp
-that slips is let go for another approach. Set up with ``climber=`` (a :class:`Climber`), ``gripper=`` (its :class:`FreeGripper`),
-``clock=`` and ``model=``. On FAILURE ``/climb/failure`` says why and the robot still
-hangs on the gripper that held it.
+that slips is let go for another approach. Set up with ``climber=`` (a :class:`Climber`),
+``gripper=`` (its :class:`FreeGripper`), ``clock=`` and ``model=``. On FAILURE
+``/climb/failure`` says why and the robot still hangs on the gripper that held it.
 """
 
 from __future__ import annotations

@@ -22,6 +22,7 @@ from trusstouch.drivers.session import TlsFiles
 from trusstouch.sim.climber import ClimberFaults, SimClimber
 from trusstouch.sim.grasp import GraspWorld
 from trusstouch.sim.gripper_description import load_gripper
+from trusstouch.sim.holding import RobotMass
 from trusstouch.sim.sim_gripper import SimClock, SimGripper, SimMember
 from trusstouch.sim.truss import Tower, load_tower
 from trusstouch.skills.catalogue import load_catalogue
@@ -40,12 +41,14 @@ def run_mission(
     on_climber: Callable[[SimClimber], None] | None = None,
     watch: Sequence[Watch] = (),
     pace: float = 0.0,
+    robot: RobotMass | None = None,
 ) -> RunResult:
     """Run the mission against the in-process simulator, in simulated time: a row of
     members for the gripper, or a tower for the climbing robot (``on_climber`` sees the
     robot before it closes, e.g. to draw its path). ``faults`` replace the mission's
     ``world.faults``; ``watch`` builds monitors of the tree (a Groot2 bridge); ``pace``
-    is wall seconds per simulated second (1: real time, for a viewer; 0: at once)."""
+    is wall seconds per simulated second (1: real time, for a viewer; 0: at once);
+    ``robot`` is the climbing robot's mass for its load tests (default ``RobotMass()``)."""
     if faults is None:
         given: dict[str, Any] = dict(mission.faults)
         faults = ClimberFaults(**given)
@@ -69,6 +72,7 @@ def run_mission(
                 seed,
                 faults,
                 load_test=mission.load_test,
+                robot=robot,
             ) as climber:
                 drivers = {"climber": climber, "gripper": FreeGripper(climber)}
                 shown = _with_world(sinks, {"tower": tower_json(tower)}, climber.pose)
