@@ -40,6 +40,78 @@ class ModelError(InputError):
     """A model file that is missing, corrupt, or does not fit the data it is given."""
 
 
+OPEN_SET_PRIOR = 0.01
+"""Prior probability that a grasped member is none the model knows."""
+OPEN_SET_LLR_CLIP = float(np.log(100.0))
+"""At most a factor of 100 in the odds from one grasp (density tails are least certain)."""
+OPEN_SET_GRID = 128
+
+
+@dataclass(frozen=True)
+class OpenSet:
+    """The open-set test: "a member the model knows" against "a member it does not" as two
+    hypotheses of the belief, weighed by each grasp's log-evidence ``e`` (how well the
+    belief predicted the grasp, :meth:`Belief.update`).
+
+    ``llr_first`` and ``llr_later`` tabulate ``log p(e | known) - log p(e | unknown)`` over
+    ``evidence`` for the first grasp of a recognition (the belief is still uniform: ``e``
+    says only how decided the forest's votes are) and for the later ones. Both densities
+    are fitted on held-out data (:func:`open_set_replays`): recognitions replayed through
+    forests trained without one member each (inner leave-one-member-out), of that member
+    (*unknown*) and of the others' grasps the forest was not trained on (*known*). The log
+    odds of *known* start at ``logit(1 - prior_unknown)`` and add one (clipped) ratio a
+    grasp."""
+
+    evidence: NDArray[np.float64]
+    llr_first: NDArray[np.float64]
+    llr_later: NDArray[np.float64]
+    prior_unknown: float = OPEN_SET_PRIOR
+
+    def __post_init__(self) -> None:
+        n = len(self.evidence)
+        if (
+            n < 2
+            or self.llr_first.shape != (n,)
+            or self.llr_later.shape != (n,)
+            or not np.all(np.diff(self.evidence) > 0)
+            or not (np.isfinite(self.llr_first).all() and np.isfinite(self.llr_later).all())
+            or not 0.0 < self.prior_unknown < 1.0
+        ):
+            raise ValueError("open-set test: tables of unequal length, unsorted or not finite")
+
+    @property
+    def prior_log_odds(self) -> float:
+        """log p(known) / p(unknown) before any grasp."""
+        return float(np.log((1.0 - self.prior_unknown) / self.prior_unknown))
+
+    def log_ratio(self, evidence: float, first: bool) -> float:
+        """``log p(e | known) / p(e | unknown)`` of one grasp's log-evidence ``e``."""
+        table = self.llr_first if first else self.llr_later
+        return float(np.interp(evidence, self.evidence, table))
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "evidence": self.evidence.tolist(),
+            "llr_first": self.llr_first.tolist(),
+            "llr_later": self.llr_later.tolist(),
+            "prior_unknown": self.prior_unknown,
+        }
+
+    @classmethod
+    def from_dict(cls, d: Any) -> OpenSet | None:
+        """The test a model header stores (None: a model made before it)."""
+        if d is None:
+            return None
+        if not isinstance(d, dict):
+            raise ValueError(f"open_set must be a mapping, got {type(d).__name__}")
+        return cls(
+            evidence=np.asarray(d["evidence"], dtype=np.float64),
+            llr_first=np.asarray(d["llr_first"], dtype=np.float64),
+            llr_later=np.asarray(d["llr_later"], dtype=np.float64),
+            prior_unknown=float(d["prior_unknown"]),
+        )
+
+
 @dataclass(frozen=True)
 class TactileModel:
     """A trained model: ``classes[i]`` is ``member@aoa``; arrays are indexed by class."""
@@ -65,7 +137,11 @@ class TactileModel:
     evidence_floor: float | None = None
     """The mean log-evidence per grasp below which a recognition is of a member the model
     does not know: the 1st percentile over recognitions of the known members replayed from
-    out-of-bag votes (None: no open-set check, as in models made before it)."""
+    out-of-bag votes (None: no open-set check, as in models made before it). Used only when
+    the model has no :attr:`open_set` test."""
+    open_set: OpenSet | None = None
+    """The open-set test on each grasp's evidence, which decides in place of the floor
+    (None in models made before it; without a floor there is no open-set check at all)."""
 
     @property
     def n_features(self) -> int:
@@ -123,6 +199,7 @@ class TactileModel:
             "vote_power": self.vote_power,
             "vote_floor": self.vote_floor,
             "evidence_floor": self.evidence_floor,
+            "open_set": None if self.open_set is None else self.open_set.as_dict(),
             "training": self.training,
             "sha256": _digests(arrays),
         }
@@ -177,6 +254,7 @@ class TactileModel:
                 vote_floor=float(header["vote_floor"]),
                 training=dict(header["training"]),
                 evidence_floor=_optional_float(header.get("evidence_floor")),
+                open_set=OpenSet.from_dict(header.get("open_set")),
             )
         except (KeyError, TypeError, ValueError, ForestFormatError) as e:
             raise ModelError(f"{source}: inconsistent model file ({e})") from e
@@ -250,6 +328,82 @@ def evidence_floor(
     return float(np.quantile(means, quantile))
 
 
+def replay_evidence(
+    model: TactileModel,
+    votes: NDArray[np.float64],
+    member: NDArray[np.str_],
+    aoa_deg: NDArray[np.float64],
+    repeats: int = 2,
+    budget: int = 8,
+    seed: int = 0,
+) -> list[list[float]]:
+    """Each grasp's log-evidence in recognitions replayed from ``votes`` (one row a grasp
+    of ``member`` at ``aoa_deg``): ``repeats`` from every (member, AoA) the rows hold, each
+    ``budget`` grasps long (never stopping early), the next AoA chosen by the info_gain
+    policy, every grasp drawn from the rows at the AoA the gripper is then at."""
+    from trusstouch.skills.catalogue import wrap_aoa
+    from trusstouch.skills.policies import make_policy
+    from trusstouch.skills.recogniser import Recogniser
+    from trusstouch.skills.sensor_model import SensorModel
+
+    sensor = SensorModel.of(replace(model, open_set=None, evidence_floor=None))
+    keys = [(str(m), round(float(a))) for m, a in zip(member, aoa_deg, strict=True)]
+    rows: dict[tuple[str, int], list[int]] = {}
+    for i, k in enumerate(keys):
+        rows.setdefault(k, []).append(i)
+    rng = np.random.default_rng(seed)
+    rec = Recogniser(sensor, make_policy("info_gain"), confidence=1.0 - 1e-12, budget=budget)
+    out = []
+    for m, a in sorted(rows):
+        for _ in range(repeats):
+            rec.start()
+            aoa, evidence = float(a), []
+            while not rec.done:
+                at = rows.get((m, round(aoa)))
+                if not at:
+                    break
+                rec.observe_votes(votes[int(rng.choice(at))])
+                evidence.append(rec.last_evidence)
+                aoa = float(wrap_aoa(aoa + (rec.next_shift_deg or 0.0)))
+            out.append(evidence)
+    return out
+
+
+def fit_open_set(
+    known: Sequence[Sequence[float]],
+    unknown: Sequence[Sequence[float]],
+    prior_unknown: float = OPEN_SET_PRIOR,
+) -> OpenSet:
+    """The open-set test from the per-grasp log-evidence of replayed recognitions of known
+    members and of members the replaying model was not trained on (kernel density
+    estimates, first grasps apart from later ones; the log ratio non-decreasing in the
+    evidence)."""
+    from scipy.stats import gaussian_kde
+
+    def split(recs: Sequence[Sequence[float]]) -> tuple[NDArray[np.float64], ...]:
+        first = np.array([r[0] for r in recs if len(r)], dtype=np.float64)
+        later = np.array([e for r in recs for e in r[1:]], dtype=np.float64)
+        return first, later
+
+    kf, kl = split(known)
+    uf, ul = split(unknown)
+    if min(len(kf), len(kl), len(uf), len(ul)) < 2:
+        raise InputError("the open-set test needs replays of at least two grasps each")
+    every = np.concatenate([kf, kl, uf, ul])
+    grid = np.linspace(every.min() - 1.0, every.max() + 1.0, OPEN_SET_GRID)
+
+    def log_ratio(k: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
+        tiny = 1e-300
+        r = np.log(gaussian_kde(k)(grid) + tiny) - np.log(gaussian_kde(u)(grid) + tiny)
+        r = np.clip(r, -OPEN_SET_LLR_CLIP, OPEN_SET_LLR_CLIP)
+        # A grasp the belief predicted better is never more a sign of an unknown member:
+        # the ratio is made non-decreasing (the kernels' tails, fitted on a few grasps each,
+        # would otherwise turn it down beyond the best-predicted grasps seen).
+        return np.asarray(np.maximum.accumulate(r), dtype=np.float64)
+
+    return OpenSet(grid, log_ratio(kf, uf), log_ratio(kl, ul), prior_unknown)
+
+
 def _digests(arrays: dict[str, NDArray[Any]]) -> dict[str, str]:
     return {
         k: hashlib.sha256(np.ascontiguousarray(v).tobytes()).hexdigest()
@@ -309,43 +463,22 @@ def train_model(
     use_encoder: bool = True,
     seed: int = 0,
     n_jobs: int = -1,
+    open_set: bool = True,
 ) -> TactileModel:
     """Fit the recogniser's model on every grasp of ``data`` (labels: member@AoA): one
     dataset, or several of one gripper and catalogue (real and simulated, say), each
-    recorded in the model's training metadata."""
+    recorded in the model's training metadata. With ``open_set`` (and three members or
+    more, two grasps a pair or more) it also fits the open-set test (:class:`OpenSet`,
+    :func:`open_set_replays`), training one more forest, on half the grasps, without each
+    member in turn."""
     if n_trees < 1:
         raise InputError(f"the forest needs at least one tree, got {n_trees}")
     parts = [data] if isinstance(data, Dataset) else list(data)
     ds = combine(parts)
-    X = ds.features(encoder=use_encoder)
-    labels = ds.labels("pair")
-    rf = RandomForestClassifier(
-        n_estimators=n_trees, random_state=seed, n_jobs=n_jobs, oob_score=True
-    )
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # with few trees some grasps are never out of bag
-        rf.fit(X, labels)
-    classes = np.asarray(rf.classes_, dtype=np.str_)
-    split = np.char.partition(classes, LABEL_SEPARATOR)
-    y = np.searchsorted(classes, labels)
-    mean, var = class_stats(X, y, len(classes))
-    oob = np.nan_to_num(rf.oob_decision_function_)
-    seen = oob.sum(axis=1) > 0  # grasps that were out of bag for at least one tree
-    confusion = oob_confusion(oob[seen], y[seen], len(classes))
-    power, floor = calibrate_votes(oob[seen], y[seen])
+    model, oob, y = _fit(ds, n_trees, use_encoder, seed, n_jobs)
     meta = ds.meta
-    model = TactileModel(
-        classes=classes,
-        class_member=split[:, 0],
-        class_aoa_deg=split[:, 2].astype(np.float64),
-        layout=meta.layout,
-        use_encoder=use_encoder,
-        forest=FlatForest.from_sklearn(rf),
-        mean=mean,
-        var=var,
-        confusion=confusion,
-        vote_power=power,
-        vote_floor=floor,
+    model = replace(
+        model,
         training={
             "target_set": meta.target_set,
             "aoa_step_deg": meta.aoa_step_deg,
@@ -367,4 +500,77 @@ def train_model(
             "versions": meta.versions,
         },
     )
-    return replace(model, evidence_floor=evidence_floor(model, oob[seen], y[seen], seed=seed))
+    seen = oob.sum(axis=1) > 0  # grasps that were out of bag for at least one tree
+    floor = evidence_floor(model, oob[seen], y[seen], seed=seed)
+    model = replace(model, evidence_floor=floor)
+    if not open_set or len(np.unique(ds.member)) < 3 or np.all(ds.grasp % 2 == 0):
+        return model
+    known, unknown = open_set_replays(ds, n_trees, use_encoder, seed, n_jobs)
+    log.info("open-set test fitted on %d known, %d unknown replays", len(known), len(unknown))
+    return replace(model, open_set=fit_open_set(known, unknown))
+
+
+def open_set_replays(
+    ds: Dataset, n_trees: int, use_encoder: bool, seed: int, n_jobs: int
+) -> tuple[list[list[float]], list[list[float]]]:
+    """Held-out evidence for the open-set test: for each member in turn, a forest trained
+    on half the grasps of the others (even or odd grasp numbers, alternately) replays
+    recognitions of the other half (*known*: members it was trained on, grasps it never
+    saw) and of the member it was trained without (*unknown*). Both are fresh grasps
+    through a whole forest, as a recognition meets them (out-of-bag votes, from about a
+    third of the trees, would make known members look less familiar than they are)."""
+    X = ds.features(encoder=use_encoder)
+    aoa = ds.aoa_deg.astype(np.float64)
+    half = ds.grasp % 2
+    known: list[list[float]] = []
+    unknown: list[list[float]] = []
+    for i, m in enumerate(np.unique(ds.member)):
+        others = ds.member != m
+        inner, _, _ = _fit(ds.subset(others & (half == i % 2)), n_trees, use_encoder, seed, n_jobs)
+        for rows, repeats, out in (
+            (others & (half != i % 2), 1, known),
+            (~others, 2, unknown),
+        ):
+            votes = inner.forest.predict_proba(X[rows])
+            out += replay_evidence(
+                inner, votes, ds.member[rows], aoa[rows], repeats=repeats, seed=seed + i
+            )
+    return known, unknown
+
+
+def _fit(
+    ds: Dataset, n_trees: int, use_encoder: bool, seed: int, n_jobs: int
+) -> tuple[TactileModel, NDArray[np.float64], NDArray[np.int64]]:
+    """The forest, class statistics and vote calibration of ``ds``; its out-of-bag votes
+    and the class index of every grasp."""
+    X = ds.features(encoder=use_encoder)
+    labels = ds.labels("pair")
+    rf = RandomForestClassifier(
+        n_estimators=n_trees, random_state=seed, n_jobs=n_jobs, oob_score=True
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # with few trees some grasps are never out of bag
+        rf.fit(X, labels)
+    classes = np.asarray(rf.classes_, dtype=np.str_)
+    split = np.char.partition(classes, LABEL_SEPARATOR)
+    y = np.searchsorted(classes, labels)
+    mean, var = class_stats(X, y, len(classes))
+    oob = np.nan_to_num(rf.oob_decision_function_)
+    seen = oob.sum(axis=1) > 0
+    confusion = oob_confusion(oob[seen], y[seen], len(classes))
+    power, floor = calibrate_votes(oob[seen], y[seen])
+    model = TactileModel(
+        classes=classes,
+        class_member=split[:, 0],
+        class_aoa_deg=split[:, 2].astype(np.float64),
+        layout=ds.meta.layout,
+        use_encoder=use_encoder,
+        forest=FlatForest.from_sklearn(rf),
+        mean=mean,
+        var=var,
+        confusion=confusion,
+        vote_power=power,
+        vote_floor=floor,
+        training={"aoa_step_deg": ds.meta.aoa_step_deg},
+    )
+    return model, oob, y

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from trusstouch.skills.belief import Belief
 from trusstouch.skills.catalogue import wrap_aoa
 from trusstouch.skills.errors import InputError
+from trusstouch.skills.model import OpenSet
 from trusstouch.skills.policies import Policy
 from trusstouch.skills.sensor_model import SensorModel
 from trusstouch.skills.tactile import Observation
@@ -37,11 +38,15 @@ class GraspStep:
     best_member: str
     best_aoa_deg: float
     confidence: float
+    """The best member's probability: its posterior times :attr:`known`."""
     next_shift_deg: float | None
     scores: dict[float, float]
     """The policy's score of each candidate shift for the next grasp (empty when done)."""
     belief: NDArray[np.float64]
     """The posterior after this grasp (members x AoAs), for figures."""
+    known: float = 1.0
+    """The probability that the member is one the model knows (the open-set test; 1 for a
+    model without one)."""
 
 
 @dataclass(frozen=True)
@@ -55,10 +60,16 @@ class RecognitionResult:
     grasps: int
     reason: str
     """``confident``, ``budget``, or ``unknown``: the grasps fit no member the model knows
-    (their evidence is below the model's floor), whatever the belief's best member."""
+    (the open-set test: the budget is spent and an unknown member is more probable than a
+    known one; for a model without the test, the mean evidence is below the model's
+    floor), whatever the belief's best member. A recognition stops ``confident`` only when
+    the best member's posterior times the probability that the member is known reaches
+    the threshold, so doubt about the member set costs grasps, not a confident answer."""
     history: tuple[GraspStep, ...]
     evidence: float = 0.0
     """The mean log-evidence per grasp: how well the belief predicted each grasp."""
+    known: float = 1.0
+    """The probability that the member is one the model knows (see :class:`GraspStep`)."""
 
 
 class RecognitionError(RuntimeError):
@@ -90,6 +101,7 @@ class Recogniser:
         self._belief: Belief | None = None
         self._history: list[GraspStep] = []
         self._evidence: list[float] = []
+        self._known_log_odds = np.inf
         self._pending = 0.0
         self._next: float | None = None
         self._reason: str | None = None
@@ -105,6 +117,12 @@ class Recogniser:
             raise InputError(f"shifts {bad} are not multiples of the {step} deg AoA grid")
         return out
 
+    def _open_set(self) -> OpenSet | None:
+        """The model's open-set test; a model without an evidence floor has no open-set
+        check at all (as the models made before either)."""
+        model = self.sensor.model
+        return model.open_set if model.evidence_floor is not None else None
+
     def set_reachable(self, shifts_deg: Sequence[float]) -> None:
         """The rotations the arm can make from here (a truss blocks the others)."""
         self._reachable = self._check_shifts(shifts_deg)
@@ -113,6 +131,8 @@ class Recogniser:
         self._belief = self.sensor.new_belief()
         self._history = []
         self._evidence = []
+        open_set = self._open_set()
+        self._known_log_odds = open_set.prior_log_odds if open_set is not None else np.inf
         self._pending = 0.0
         self._next = None
         self._reason = None
@@ -144,6 +164,18 @@ class Recogniser:
         """The mean log-evidence per grasp so far (see :class:`RecognitionResult`)."""
         return float(np.mean(self._evidence)) if self._evidence else 0.0
 
+    @property
+    def last_evidence(self) -> float:
+        """The log-evidence of the last grasp."""
+        if not self._evidence:
+            raise RecognitionError("no grasp observed yet")
+        return self._evidence[-1]
+
+    @property
+    def known(self) -> float:
+        """The probability that the member is one the model knows (1 without a test)."""
+        return float(1.0 / (1.0 + np.exp(-self._known_log_odds)))
+
     def observe(self, obs: Observation) -> None:
         """Take one grasp made after the last commanded rotation."""
         x = self.sensor.model.features(obs)  # validates the frame: a NaN raises SensorFault
@@ -159,23 +191,29 @@ class Recogniser:
         shift = self._pending
         if self._history:
             belief.predict(shift)
-        self._evidence.append(belief.update(self.sensor.grid_likelihood(votes, x)))
+        evidence = belief.update(self.sensor.grid_likelihood(votes, x))
+        self._evidence.append(evidence)
+        open_set = self._open_set()
+        if open_set is not None:
+            self._known_log_odds += open_set.log_ratio(evidence, first=not self._history)
+        known = self.known
         marginal = belief.member_marginal()
         m, a = belief.best()
-        conf = float(marginal[m])
+        conf = float(marginal[m]) * known
         decision_shift: float | None = None
         scores: dict[float, float] = {}
+        last = len(self._history) + 1 >= self.budget
         if conf >= self.confidence:
             self._reason = "confident"
-        elif len(self._history) + 1 >= self.budget:
-            self._reason = "budget"
+        elif last:
+            self._reason = "unknown" if open_set is not None and known < 0.5 else "budget"
         floor = self.sensor.model.evidence_floor
-        if self._reason is not None and floor is not None and self.evidence < floor:
+        if open_set is None and self._reason and floor is not None and self.evidence < floor:
             self._reason = "unknown"
-        elif not self._reachable:
+        if self._reason is None and not self._reachable:
             decision_shift = 0.0  # nowhere to turn: grasp again where it is
             self._pending = 0.0
-        else:
+        elif self._reason is None:
             d = self.policy.choose(belief, votes, self.sensor, self._reachable, self._rng)
             decision_shift, scores = d.shift_deg, d.scores
             self._pending = decision_shift
@@ -194,6 +232,7 @@ class Recogniser:
                 next_shift_deg=decision_shift,
                 scores=scores,
                 belief=belief.p.copy(),
+                known=known,
             )
         )
 
@@ -212,4 +251,5 @@ class Recogniser:
             reason=self._reason or "in progress",
             history=tuple(self._history),
             evidence=self.evidence,
+            known=self.known,
         )

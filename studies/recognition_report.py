@@ -3,13 +3,14 @@ grasp-by-grasp belief and policy scores of its worked examples (figs. 5.5-5.9)."
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from trusstouch.reports.figures import new_figure, save_figure
-from trusstouch.reports.html import Section, write_report
+from trusstouch.reports.html import Row, Section, write_report
 from trusstouch.skills.catalogue import aoa_grid
 
 FIGURE_POLICIES = ("info_gain", "thesis (tau=0.15)")
@@ -171,8 +172,8 @@ def _robustness_section(rob: dict[str, Any], out_dir: Path) -> Section:
                 marker="o",
                 label=r["condition"],
             )
-    ax.set_xlabel("stated confidence (member posterior at the stop)")
-    ax.set_ylabel("observed accuracy (correct member)")
+    ax.set_xlabel("stated confidence (member posterior x P(known member) at the stop)")
+    ax.set_ylabel("observed accuracy (correct member, answers naming one)")
     points = [
         v for r in rob["results"] for b in r["reliability"] for v in (b["stated"], b["observed"])
     ]
@@ -187,6 +188,27 @@ def _robustness_section(rob: dict[str, Any], out_dir: Path) -> Section:
         f"A model trained on every grasp of the dataset recognises in closed loop ({rob['policy']},"
         f" {rob['starts']} starts) under the conditions it was trained at and shifted ones;"
         " 'members left out': each member recognised by a model trained without it, where"
-        " every answer is wrong and a confident one is the dangerous failure."
+        " every answer is wrong and a confident one is the dangerous failure. The open-set"
+        " test weighs each grasp's evidence as 'a member the model knows' against 'one it"
+        " does not' (densities fitted on replays through forests trained without each member"
+        " in turn, of that member and of grasps of the others they never saw); an 'unknown"
+        " member' answer names no member and is"
+        " left out of the reliability diagram."
     )
-    return Section("Robustness", [text], [(header, rows)], ["reliability.png"])
+    tables: list[tuple[Sequence[str], Sequence[Sequence[object] | Row]]] = [(header, rows)]
+    if rob.get("left_out"):
+        tables.append(
+            (
+                ("member left out", "mean grasps", "confident wrong %", "unknown member %"),
+                [
+                    [
+                        r["member"],
+                        f"{r['mean_grasps']:.2f}",
+                        f"{r['confident_wrong_pct']:.1f}",
+                        f"{r['unknown_pct']:.1f}",
+                    ]
+                    for r in rob["left_out"]
+                ],
+            )
+        )
+    return Section("Robustness", [text], tables, ["reliability.png"])

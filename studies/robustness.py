@@ -47,9 +47,11 @@ def conditions(base: SimSettings) -> dict[str, SimSettings]:
 
 
 def reliability(episodes: list[Episode]) -> list[dict[str, float]]:
-    """Per stated-confidence bin: episodes, mean stated confidence, observed accuracy."""
-    conf = np.array([e.confidence for e in episodes])
-    right = np.array([e.correct_member for e in episodes])
+    """Per stated-confidence bin: episodes, mean stated confidence, observed accuracy, over
+    the episodes that named a member (an "unknown member" answer states no member)."""
+    named = [e for e in episodes if e.reason != "unknown"]
+    conf = np.array([e.confidence for e in named])
+    right = np.array([e.correct_member for e in named])
     rows = []
     for lo, hi in itertools.pairwise(BINS):
         sel = (conf >= lo) & (conf < hi)
@@ -138,6 +140,11 @@ def run_robustness(
     return {
         "policy": POLICY.label,
         "starts": len(starts),
+        "left_out": [
+            {"member": m, **summarise(results[f"left out: {m}"])}
+            for m in ds.meta.members
+            if results.get(f"left out: {m}")
+        ],
         "settings": {name: s.as_dict() for name, s in conditions(base).items()},
         "results": rows,
     }

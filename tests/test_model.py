@@ -66,6 +66,11 @@ def test_round_trip(model: TactileModel, ds: Dataset, tmp_path: Path) -> None:
     assert np.array_equal(back.var, model.var)
     assert back.training == model.training
     assert back.evidence_floor == model.evidence_floor is not None
+    assert model.open_set is not None
+    assert back.open_set is not None
+    assert np.array_equal(back.open_set.llr_later, model.open_set.llr_later)
+    assert np.array_equal(back.open_set.evidence, model.open_set.evidence)
+    assert back.open_set.prior_unknown == model.open_set.prior_unknown
     assert back.training["gripper"]["sha256"] == ds.meta.gripper["sha256"]
     # The same seed gives the same file.
     again = train_model(ds, n_trees=30, seed=1, n_jobs=2).save(tmp_path / "again.model")
@@ -128,6 +133,37 @@ def test_altered_arrays_are_caught(model: TactileModel, tmp_path: Path) -> None:
         np.savez(f, **arrays)
     with pytest.raises(ModelError, match="not a trusstouch-model/1 file"):
         TactileModel.load(forged)
+
+
+def _with_header(path: Path, out: Path, change: dict[str, object]) -> Path:
+    with np.load(path, allow_pickle=False) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    header = json.loads(bytes(arrays["header"]).decode())
+    for k, v in change.items():
+        if v is None:
+            header.pop(k)
+        else:
+            header[k] = v
+    arrays["header"] = np.frombuffer(json.dumps(header).encode(), np.uint8)
+    with open(out, "wb") as f:
+        np.savez(f, **arrays)
+    return out
+
+
+def test_models_made_before_the_open_set_test_still_load(
+    model: TactileModel, tmp_path: Path
+) -> None:
+    path = model.save(tmp_path / "m.model")
+    old = _with_header(path, tmp_path / "old.model", {"open_set": None})
+    back = TactileModel.load(old)
+    assert back.open_set is None
+    assert back.evidence_floor == model.evidence_floor
+    assert model.open_set is not None
+    table = model.open_set.as_dict()
+    unsorted = dict(table, evidence=table["evidence"][::-1])
+    for bad in (unsorted, dict(table, llr_first=table["llr_first"][:-1]), [1, 2]):
+        with pytest.raises(ModelError, match="inconsistent model file"):
+            TactileModel.load(_with_header(path, tmp_path / "bad.model", {"open_set": bad}))
 
 
 def test_forest_validation_names_the_defect(model: TactileModel) -> None:

@@ -11,7 +11,16 @@ import pytest
 
 from trusstouch.skills.catalogue import aoa_grid
 from trusstouch.skills.dataset import Dataset, DatasetMeta, load_dataset
-from trusstouch.skills.model import TactileModel, train_model
+from trusstouch.skills.errors import InputError
+from trusstouch.skills.model import (
+    OPEN_SET_LLR_CLIP,
+    OPEN_SET_PRIOR,
+    OpenSet,
+    TactileModel,
+    fit_open_set,
+    replay_evidence,
+    train_model,
+)
 from trusstouch.skills.policies import (
     FixedPolicy,
     InfoGainPolicy,
@@ -246,6 +255,8 @@ def test_the_robustness_section_shifts_the_closed_loop_and_leaves_members_out(
     assert rob["settings"]["FSR noise x3"]["fsr"]["adc_noise_counts"] == 3 * 0.5
     left_out = rob["results"][-1]
     assert left_out["episodes"] == rob["starts"]
+    assert sum(r["episodes"] for r in rob["left_out"]) == rob["starts"]
+    assert {r["member"] for r in rob["left_out"]} <= set(load_dataset(small).meta.members)
     assert left_out["correct_member_pct"] == 0.0
     ended = ("confident_wrong_pct", "unknown_pct", "budget_spent_pct")
     assert sum(left_out[k] for k in ended) == pytest.approx(100.0)
@@ -262,8 +273,8 @@ def test_the_open_set_check_follows_the_models_evidence_floor(small_model: Tacti
     votes = small_model.forest.vote_fractions(small_model.mean[0])  # a typical grasp of class 0
     reasons = {}
     for floor in (None, 0.0):  # log-evidence is never above 0: a floor of 0 refuses all
-        rec = Recogniser(
-            SensorModel.of(dataclasses.replace(small_model, evidence_floor=floor)),
+        rec = Recogniser(  # (a model made before the open-set test: the floor decides)
+            SensorModel.of(dataclasses.replace(small_model, evidence_floor=floor, open_set=None)),
             make_policy("fixed", step_deg=90.0),
             budget=2,
         )
@@ -276,3 +287,63 @@ def test_the_open_set_check_follows_the_models_evidence_floor(small_model: Tacti
     assert reasons[0.0] == "unknown"
     assert small_model.evidence_floor is not None
     assert small_model.evidence_floor < 0.0
+
+
+def _open_set(llr: float, prior_unknown: float = OPEN_SET_PRIOR) -> OpenSet:
+    grid = np.linspace(-20.0, 0.0, 5)
+    return OpenSet(grid, np.full(5, llr), np.full(5, llr), prior_unknown)
+
+
+def test_the_open_set_test_weighs_every_grasp(small_model: TactileModel) -> None:
+    """A grasp of class 0 is recognised at once without the test; a test that takes each
+    grasp as evidence of an unknown member holds the answer back and, the budget spent,
+    says unknown; one that takes it as evidence of a known member stops as before."""
+    votes = small_model.forest.vote_fractions(small_model.mean[0])
+    out = {}
+    for llr in (None, -OPEN_SET_LLR_CLIP, OPEN_SET_LLR_CLIP):
+        test = None if llr is None else _open_set(llr)
+        sensor = SensorModel.of(dataclasses.replace(small_model, open_set=test))
+        rec = Recogniser(sensor, make_policy("fixed", step_deg=90.0), budget=4)
+        rec.start()
+        while not rec.done:
+            rec.observe_votes(votes)
+        out[llr] = rec.result
+    assert out[None].reason == "confident"
+    assert out[None].known == 1.0
+    doubted = out[-OPEN_SET_LLR_CLIP]
+    assert (doubted.reason, doubted.grasps) == ("unknown", 4)
+    odds = np.log(1 / OPEN_SET_PRIOR - 1) - 4 * OPEN_SET_LLR_CLIP
+    assert doubted.known == pytest.approx(1 / (1 + np.exp(-odds)))
+    assert doubted.confidence == pytest.approx(doubted.history[-1].known * max(
+        doubted.history[-1].member_marginal.values()
+    ))  # fmt: skip
+    trusted = out[OPEN_SET_LLR_CLIP]
+    assert trusted.reason == "confident"
+    assert trusted.grasps == out[None].grasps
+    assert trusted.known > 1 - OPEN_SET_PRIOR
+
+
+def test_the_open_set_test_is_fitted_from_held_out_evidence(
+    small: Path, small_model: TactileModel
+) -> None:
+    rng = np.random.default_rng(0)
+    known = [list(rng.normal(-3.0, 1.0, 4)) for _ in range(200)]
+    unknown = [list(rng.normal(-8.0, 1.0, 4)) for _ in range(200)]
+    test = fit_open_set(known, unknown)
+    for first in (True, False):
+        assert test.log_ratio(-2.0, first) > 1.0
+        assert test.log_ratio(-9.0, first) < -1.0
+        table = test.llr_first if first else test.llr_later
+        assert np.all(np.diff(table) >= 0)
+        assert np.abs(table).max() <= OPEN_SET_LLR_CLIP
+    with pytest.raises(InputError):
+        fit_open_set(known, [[-8.0]])
+    # The small set's model (four members) has the test, fitted with a forest without each
+    # member in turn: recognitions of its own members' grasps end favouring "known".
+    model_test = small_model.open_set
+    assert model_test is not None
+    ds = load_dataset(small)
+    votes = small_model.forest.predict_proba(ds.features(encoder=True))
+    recs = replay_evidence(small_model, votes, ds.member, ds.aoa_deg.astype(float), repeats=1)
+    sums = [sum(model_test.log_ratio(e, first=i == 0) for i, e in enumerate(r)) for r in recs]
+    assert np.mean(np.array(sums) > 0) > 0.9
