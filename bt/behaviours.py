@@ -251,10 +251,14 @@ class ChooseNextAoA(RecogniseBeamLeaf):
                 )
             if r.reason == "unknown":
                 floor = recogniser.sensor.model.evidence_floor
+                why = (
+                    f"evidence {r.evidence:.2f} below {floor:.2f}"
+                    if floor is not None and r.evidence < floor
+                    else f"P(known member) = {r.known:.2f}"
+                )
                 return self.fail(
                     f"unknown member: {r.grasps} grasps fit no member the model knows "
-                    f"(evidence {r.evidence:.2f} below {floor:.2f}; nearest {r.member} at "
-                    f"p = {r.confidence:.3f})"
+                    f"({why}; nearest {r.member} at p = {r.confidence:.3f})"
                 )
             return self.fail(f"no next AoA: {r.reason}")
         self.bb.next_shift_deg = shift
