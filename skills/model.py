@@ -505,20 +505,28 @@ def train_model(
     model = replace(model, evidence_floor=floor)
     if not open_set or len(np.unique(ds.member)) < 3 or np.all(ds.grasp % 2 == 0):
         return model
-    known, unknown = open_set_replays(ds, n_trees, use_encoder, seed, n_jobs)
+    calibration = (model.vote_power, model.vote_floor)
+    known, unknown = open_set_replays(ds, n_trees, use_encoder, seed, n_jobs, calibration)
     log.info("open-set test fitted on %d known, %d unknown replays", len(known), len(unknown))
     return replace(model, open_set=fit_open_set(known, unknown))
 
 
 def open_set_replays(
-    ds: Dataset, n_trees: int, use_encoder: bool, seed: int, n_jobs: int
+    ds: Dataset,
+    n_trees: int,
+    use_encoder: bool,
+    seed: int,
+    n_jobs: int,
+    calibration: tuple[float, float],
 ) -> tuple[list[list[float]], list[list[float]]]:
     """Held-out evidence for the open-set test: for each member in turn, a forest trained
     on half the grasps of the others (even or odd grasp numbers, alternately) replays
     recognitions of the other half (*known*: members it was trained on, grasps it never
     saw) and of the member it was trained without (*unknown*). Both are fresh grasps
     through a whole forest, as a recognition meets them (out-of-bag votes, from about a
-    third of the trees, would make known members look less familiar than they are)."""
+    third of the trees, would make known members look less familiar than they are). The
+    inner forests' votes are read with the ``calibration`` (vote power and floor) of the
+    model the test is for, so that the evidence is on that model's scale."""
     X = ds.features(encoder=use_encoder)
     aoa = ds.aoa_deg.astype(np.float64)
     half = ds.grasp % 2
@@ -527,6 +535,7 @@ def open_set_replays(
     for i, m in enumerate(np.unique(ds.member)):
         others = ds.member != m
         inner, _, _ = _fit(ds.subset(others & (half == i % 2)), n_trees, use_encoder, seed, n_jobs)
+        inner = replace(inner, vote_power=calibration[0], vote_floor=calibration[1])
         for rows, repeats, out in (
             (others & (half != i % 2), 1, known),
             (~others, 2, unknown),

@@ -60,11 +60,12 @@ class RecognitionResult:
     grasps: int
     reason: str
     """``confident``, ``budget``, or ``unknown``: the grasps fit no member the model knows
-    (the open-set test: the budget is spent and an unknown member is more probable than a
-    known one; for a model without the test, the mean evidence is below the model's
-    floor), whatever the belief's best member. A recognition stops ``confident`` only when
-    the best member's posterior times the probability that the member is known reaches
-    the threshold, so doubt about the member set costs grasps, not a confident answer."""
+    (the budget is spent and the open-set test finds an unknown member more probable than
+    a known one, or the mean evidence is below the model's floor; for a model without the
+    test, the floor alone, at any stop), whatever the belief's best member. A recognition
+    stops ``confident`` only when the best member's posterior times the probability that
+    the member is known reaches the threshold, so doubt about the member set costs grasps,
+    not a confident answer."""
     history: tuple[GraspStep, ...]
     evidence: float = 0.0
     """The mean log-evidence per grasp: how well the belief predicted each grasp."""
@@ -208,7 +209,8 @@ class Recogniser:
         elif last:
             self._reason = "unknown" if open_set is not None and known < 0.5 else "budget"
         floor = self.sensor.model.evidence_floor
-        if open_set is None and self._reason and floor is not None and self.evidence < floor:
+        checked = self._reason == "budget" or (open_set is None and self._reason is not None)
+        if checked and floor is not None and self.evidence < floor:
             self._reason = "unknown"
         if self._reason is None and not self._reachable:
             decision_shift = 0.0  # nowhere to turn: grasp again where it is

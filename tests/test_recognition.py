@@ -321,6 +321,21 @@ def test_the_open_set_test_weighs_every_grasp(small_model: TactileModel) -> None
     assert trusted.reason == "confident"
     assert trusted.grasps == out[None].grasps
     assert trusted.known > 1 - OPEN_SET_PRIOR
+    # A recognition that spends its budget is unknown too when its mean evidence is below
+    # the floor, however familiar the test finds it; a confident one is not.
+    ends = {}
+    for floor, confidence in ((-1e9, 1 - 1e-12), (0.0, 1 - 1e-12), (0.0, 0.99)):
+        model = dataclasses.replace(
+            small_model, open_set=_open_set(OPEN_SET_LLR_CLIP), evidence_floor=floor
+        )
+        rec = Recogniser(
+            SensorModel.of(model), make_policy("fixed", step_deg=90.0), confidence, budget=8
+        )
+        rec.start()
+        while not rec.done:
+            rec.observe_votes(votes)
+        ends[floor, confidence] = rec.result.reason
+    assert list(ends.values()) == ["budget", "unknown", "confident"]
 
 
 def test_the_open_set_test_is_fitted_from_held_out_evidence(
