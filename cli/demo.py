@@ -95,7 +95,9 @@ def run_demo(
     print("[5/8] realism report")
     realism = realism_report(ds, catalogue, out_dir / "realism")
     print(f"[6/8] training the recogniser's model -> {out_dir / 'model.model'}")
-    model = train_model(ds)
+    # Without the open-set test (43 s more on set 3, over the demo's budget): the tower
+    # holds only members the model knows; the study below fits and measures the test.
+    model = train_model(ds, open_set=False)
     model.save(out_dir / "model.model")
     print("[7/8] recognition study: every starting pair, replay and closed loop")
     rec = run_recognition_study(
