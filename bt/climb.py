@@ -16,6 +16,8 @@ load and open the other gripper.
         │   └── Recognise beam (``recognise_beam``), Hold securely: secure? and the load
         │       test, or (open, next approach, turn, grasp, secure? and the load test) x3,
         │       Is it the mapped member?
+        ├── Keep the planned approach: the hold leaves the next step a start, or (open,
+        │   turn back to the approach the move planned, grasp, hold securely)
         ├── Transfer the load (open the other gripper, refused unless this one is secure)
         └── Record the step
 
@@ -238,14 +240,53 @@ class NextHoldApproach(RecogniseBeamLeaf):
     def setup(self, **kwargs: Any) -> None:
         self.climber = climber_of(self.name, kwargs)
 
+    def choose(self) -> float:
+        """The turn to make: the smallest the arm can; with none, grasp again in place."""
+        assert self.climber is not None
+        shifts = sorted(self.climber.reachable_shifts(), key=lambda s: (abs(s), s)) or [0.0]
+        return shifts[0]
+
+    def update(self) -> Status:
+        shift = self.choose()
+        self.writer.next_shift_deg = shift
+        self.bb.hold_shift_deg = float(self.bb.get("hold_shift_deg") or 0.0) + shift
+        self.feedback_message = f"turn {shift:+.0f} deg"
+        return Status.SUCCESS
+
+
+class LeavesNextStep(RecogniseBeamLeaf):
+    """SUCCESS when the free gripper's hold leaves the next step a start
+    (``Climber.planned_turn`` is None); FAILURE with the turn back to the planned approach
+    in ``/climb/turn_back_deg`` otherwise (not a failure of the step: the turn follows)."""
+
+    def __init__(self, name: str = "Hold leaves the next step a start?") -> None:
+        super().__init__(name, namespace=CLIMB)
+        self.bb.register_key("turn_back_deg", access=Access.WRITE)
+        self.climber: Climber | None = None
+
+    def setup(self, **kwargs: Any) -> None:
+        self.climber = climber_of(self.name, kwargs)
+
     def update(self) -> Status:
         assert self.climber is not None
-        # The smallest turn; with none the arm can make, grasp again where it is.
-        shifts = sorted(self.climber.reachable_shifts(), key=lambda s: (abs(s), s)) or [0.0]
-        self.writer.next_shift_deg = shifts[0]
-        self.bb.hold_shift_deg = float(self.bb.get("hold_shift_deg") or 0.0) + shifts[0]
-        self.feedback_message = f"turn {shifts[0]:+.0f} deg"
-        return Status.SUCCESS
+        turn = self.climber.planned_turn()
+        if turn is None:
+            self.feedback_message = "the hold will do"
+            return Status.SUCCESS
+        self.bb.turn_back_deg = turn
+        self.feedback_message = f"turn {turn:+.0f} deg back to the planned approach"
+        return Status.FAILURE
+
+
+class TurnBack(NextHoldApproach):
+    """Turn by ``/climb/turn_back_deg``: back to the approach the move planned."""
+
+    def __init__(self, name: str = "Back to the planned approach") -> None:
+        super().__init__(name)
+        self.bb.register_key("turn_back_deg", access=Access.READ)
+
+    def choose(self) -> float:
+        return float(self.bb.turn_back_deg)
 
 
 class IsMappedMember(RecogniseBeamLeaf):
@@ -348,6 +389,26 @@ def _hold_securely(timeout_s: float) -> py_trees.behaviour.Behaviour:
     )
 
 
+def _keep_planned_approach(timeout_s: float) -> py_trees.behaviour.Behaviour:
+    """The load goes onto a hold that leaves the next step a start: when the regrasps
+    turned the free gripper to one that does not, open, turn back to the approach the move
+    planned and hold securely there (the other gripper holding all the while)."""
+    back = py_trees.composites.Sequence(
+        "Turn back to the planned approach",
+        memory=True,
+        children=[
+            Release("Open to turn back", timeout_s=timeout_s),
+            TurnBack(),
+            Rotate("Turn back", timeout_s=timeout_s),
+            Grasp("Grasp at the planned approach", timeout_s=timeout_s),
+            _hold_securely(timeout_s),
+        ],
+    )
+    return py_trees.composites.Selector(
+        "Keep the planned approach", memory=True, children=[LeavesNextStep(), back]
+    )
+
+
 def _move_or_shift(
     member: str,
     at: float,
@@ -371,6 +432,7 @@ def _move_or_shift(
             ShiftHold("Shift along the held member", member, at, timeout_s),
             Grasp("Grasp the new hold", timeout_s=timeout_s),
             _hold_securely(timeout_s),
+            _keep_planned_approach(timeout_s),
             TransferLoad("Move the load onto it", timeout_s),
             move("Move the free gripper again"),
         ],
@@ -474,6 +536,7 @@ def create_climb_to_member(
             py_trees.composites.Selector(
                 "Recognise the mapped member", memory=True, children=looks
             ),
+            _keep_planned_approach(timeout_s),
             TransferLoad("Transfer the load", timeout_s),
             RecordStep("Record the step", member),
         ],

@@ -109,6 +109,10 @@ class ZenohClimber(Closeable):
     def reachable_shifts(self) -> list[float]:
         return [float(s) for s in self._query("reachable")["shifts"]]
 
+    def planned_turn(self) -> float | None:
+        shift = self._query("planned_turn")["shift"]
+        return None if shift is None else float(shift)
+
     def map_member(self, member: str) -> str:
         return str(self._query("map", {"member": member})["profile"])
 

@@ -104,8 +104,9 @@ class PlanRecord:
     ok: bool
     reason: str
     kind: str = "move"
-    """"move" (a step to ``member``), "shift" (along the held member, towards ``member``)
-    or "turns" (the regrasp turns about ``member``)."""
+    """"move" (a step to ``member``), "shift" (along the held member, towards ``member``),
+    "turns" (the regrasp turns about ``member``) or "ahead" (whether a turned hold still
+    leaves the step to ``member`` a start)."""
 
 
 class SimClimber:
@@ -162,6 +163,9 @@ class SimClimber:
         self.denied = 0
         self.plans: list[PlanRecord] = []
         self._ring: Ring | None = None
+        self._planned: tuple[Placement, tuple[int, float] | None] | None = None
+        """Where the free gripper's last move planned its hold, and the step a look-ahead
+        found a way to from there (None when it found none: no reason to turn back)."""
         self.arm.set_root(self.planner.pose(self._at(0)))
         self.holds: list[Hold] = []
         self._log_hold()
@@ -235,15 +239,17 @@ class SimClimber:
         plan = self.plan_move(index, t, tolerance, ahead)
         if isinstance(plan, PlanFailure):
             return TimedRequest(self.clock, now, error=str(plan))
-        return self._moving(free, plan)
+        return self._moving(free, plan, ahead)
 
-    def _moving(self, free: int, plan: MovePlan) -> TimedRequest:
-        """The free gripper's move along ``plan``, in simulated time."""
+    def _moving(self, free: int, plan: MovePlan, then: tuple[int, float] | None) -> TimedRequest:
+        """The free gripper's move along ``plan``, in simulated time; ``then`` is the step
+        its hold was chosen for."""
         path = plan.path
 
         def arrived() -> None:
             self.arm.set_joints(path[-1])
             self.at[free] = plan.placement
+            self._planned = (plan.placement, then if plan.ahead else None)
             self._ring = None
 
         now = self.clock()
@@ -262,13 +268,30 @@ class SimClimber:
         plan = self.plan_move(held.member, held.t, WIDE_TOLERANCE, ahead, kind="shift")
         if isinstance(plan, PlanFailure):
             return TimedRequest(self.clock, now, error=f"shifting the hold: {plan}")
-        return self._moving(free, plan)
+        return self._moving(free, plan, ahead)
 
     def reachable_shifts(self) -> list[float]:
         here = self.at[1 - self._root]
         if here is None:
             return []
         return sorted(float(wrap_aoa(a - here.angle_deg)) for a in self._reachable_ring().route)
+
+    def planned_turn(self) -> float | None:
+        here = self.at[1 - self._root]
+        if here is None or self._planned is None:
+            return None
+        place, then = self._planned
+        if then is None or here == place or (here.member, here.t) != (place.member, place.t):
+            return None
+        t0 = time.perf_counter()
+        ok = self.planner.leaves_next(self.arm.q.copy(), here, self._at(self._root), then)
+        wall = time.perf_counter() - t0
+        back = float(wrap_aoa(place.angle_deg - here.angle_deg))
+        reachable = ok or place.angle_deg in self._reachable_ring().route
+        why = "" if ok else f"turn {back:+.0f} deg back" if reachable else "no turn back"
+        self.plans.append(PlanRecord(self.names[then[0]], wall, ok, why, "ahead"))
+        log.info("turned hold, looking ahead to %s: %s", self.names[then[0]], why or "ok")
+        return None if ok or not reachable else back
 
     def plan_route(
         self, goal: str, avoid: Sequence[tuple[str, str]] = ()
@@ -339,6 +362,7 @@ class SimClimber:
         self.arm.set_root(tip)
         self.arm.set_joints(q)
         self._ring = None
+        self._planned = None
         self._log_hold()
 
     def _log_hold(self) -> None:

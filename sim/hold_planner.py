@@ -17,6 +17,7 @@ step, the member and why.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import logging
 from collections.abc import Iterator, Sequence
@@ -101,6 +102,10 @@ truss that no path reaches."""
 DISTINCT_RAD = np.deg2rad(30.0)
 """Holds weighed for a path differ by at least this in some joint (arm configurations
 nearer than that sit on the same side of the truss)."""
+PROMISE_RAD = 0.05
+"""A look-ahead's hold is weighed first from a start this near (largest joint) the one it
+was found from: a turn back to the planned approach lands the arm within IK's tolerance of
+the planned configuration, not on it."""
 CLEARANCE_M = 0.06
 """Clearance beyond this no longer improves a hold's score."""
 LOAD_WEIGHT = 2.0
@@ -319,9 +324,7 @@ class HoldPlanner:
             start = back[-1] if back else q0
             result = self._plan_from(start, root, free, index, t, tolerance, attempt, step, then)
             if isinstance(result, MovePlan):
-                return MovePlan(
-                    result.placement, [*back, *result.path], result.score, result.considered
-                )
+                return dataclasses.replace(result, path=[*back, *result.path])
             first_failure = first_failure or result
             if result.kind is FailureKind.NO_REACH or self._searches_left <= 0:
                 break  # another way off the old member does not bring the new one nearer
@@ -419,7 +422,7 @@ class HoldPlanner:
             )
         # The hold a look-ahead vouched for from this very start (the inverse kinematics
         # above, seeded by the attempt, need not find it again).
-        promised = self._promised.get((root, index, start.tobytes()))
+        promised = self._promise(root, index, start)
         if promised is not None and abs(promised.t - t) <= tolerance + 1e-9:
             candidates = [promised, *candidates]
         if not considered:
@@ -495,6 +498,17 @@ class HoldPlanner:
             log.info("%s: no hold with a path reaches the next member from its start", step)
             return fallback[1]
         return PlanFailure(FailureKind.NO_PATH, name, step, f"{len(viable)} holds weighed")
+
+    def _promise(self, root: Placement, index: int, start: Vec) -> _Candidate | None:
+        """The hold on member ``index`` a look-ahead found a way to from ``start`` (or from
+        within ``PROMISE_RAD`` of it) while the robot holds ``root``."""
+        exact = self._promised.get((root, index, start.tobytes()))
+        if exact is not None:
+            return exact
+        for (r, i, s), c in self._promised.items():
+            if r == root and i == index and np.abs(np.frombuffer(s) - start).max() <= PROMISE_RAD:
+                return c
+        return None
 
     def _within_reach(self, root: Pose, target: Pose) -> bool:
         """Whether the wrist pitch joint at ``target`` is within the two long links' span
@@ -579,6 +593,15 @@ class HoldPlanner:
                 result = self.motion.plan(q0, goal, near, seed)
                 if result.path is not None:
                     yield result.path
+
+    def leaves_next(self, q: Vec, p: Placement, root: Placement, then: tuple[int, float]) -> bool:
+        """Whether, once the load is on the hold ``p`` at ``q`` (the robot holding ``root``
+        until then), the gripper left behind can back off and reach a hold on ``then``
+        (member, t): the look-ahead a step's planning gave its hold, asked again of the
+        hold the free gripper is at now (the recognition's regrasps may have turned it)."""
+        self._lookahead_checks = LOOKAHEAD_CHECKS
+        with self.arm.kept():
+            return self._lookahead(q, p, root, then, True) == 2
 
     def _next_step_ok(self, q: Vec, p: Placement, root: Placement) -> bool:
         """Whether, once the load is on the hold ``p`` at ``q``, the gripper left on the

@@ -51,11 +51,10 @@ CHECK_BUDGET = 3000
 tower's transfers, the solved queries need a median of 500, and twice the budget solves
 none more."""
 WALL_CAP_S = 8.0
+"""A safety net only: no query runs longer than this, whatever its budget."""
 VERIFY_ATTEMPTS = 2
 SHORTCUTS = 40
 """Shortcut attempts when a found path is simplified (OMPL's reduceVertices)."""
-
-"""A safety net only: no query runs longer than this, whatever its budget."""
 
 ou.setLogLevel(ou.LOG_WARN)
 

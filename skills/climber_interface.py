@@ -61,6 +61,13 @@ class Climber(Protocol):
         """The rotations the free gripper can make about its member from where it is."""
         ...
 
+    def planned_turn(self) -> float | None:
+        """The turn that takes the free gripper back to the approach its move planned, when
+        the hold the recognition's regrasps turned it to would leave the next step no start
+        (the gripper left behind could not back off, or reach the next member, once the
+        load is on this one); None when the hold it is at will do, or no turn gets back."""
+        ...
+
     def map_member(self, member: str) -> str:
         """The catalogue profile the robot's map (the tower's drawings) gives ``member``."""
         ...

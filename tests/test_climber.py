@@ -15,6 +15,7 @@ from trusstouch.sim.grasp import GraspWorld
 from trusstouch.sim.hold_planner import REVERSED_SIGNS, FailureKind, MovePlan, PlanFailure
 from trusstouch.sim.holding import RobotMass, hang_load
 from trusstouch.sim.sim_gripper import SimClock
+from trusstouch.sim.tower_gen import generate_tower
 from trusstouch.sim.truss import Tower, TrussWorld, load_tower
 from trusstouch.skills.catalogue import Catalogue
 from trusstouch.skills.climbing_safety import secure_grasp
@@ -174,6 +175,42 @@ def test_the_holding_gripper_opens_only_when_the_other_is_secure(
     old = c.at[root]
     assert old is not None
     assert np.linalg.norm(c.arm.tip_pose().position - c.planner.pose(old).position) < 0.003
+
+
+@pytest.mark.parametrize("turn_back", [True, False])
+def test_a_hold_turned_off_its_planned_approach_turns_back_for_the_next_step(
+    catalogue: Catalogue, world: GraspWorld, tmp_path: Path, turn_back: bool
+) -> None:
+    # Generated tower 4 (set 3): from leg0 the planner holds d0.3a at an approach from
+    # which the step to h1.0 can start; a regrasp turn of -20 deg leaves none.
+    tower_file = tmp_path / "tower.yaml"
+    tower_file.write_text(generate_tower(4, target_set="3", seed=4, catalogue=catalogue))
+    clock = SimClock()
+    c = SimClimber(load_tower(catalogue, tower_file), world, clock, ("leg0", 0.05, 40.0), seed=4)
+    try:
+        assert c.planned_turn() is None  # parked: no move planned
+        done = _finish(c.move_free("d0.3a", 0.85, then=("h1.0", 0.25)), clock)
+        assert done.state is RequestState.DONE, done.error
+        planned = c.at[1 - c.root]
+        assert c.planned_turn() is None  # at the planned hold
+        free = c.gripper(1 - c.root)
+        assert _finish(free.rotate(-20.0), clock).state is RequestState.DONE
+        turn = c.planned_turn()
+        assert turn == 20.0
+        assert c.plans[-1].kind == "ahead"
+        assert not c.plans[-1].ok
+        if turn_back:
+            assert _finish(free.rotate(turn), clock).state is RequestState.DONE
+            assert c.at[1 - c.root] == planned
+            assert c.planned_turn() is None
+        assert _finish(free.grasp(), clock).state is RequestState.DONE
+        assert c.state.secure == (True, True)
+        assert _finish(c.gripper(c.root).release(), clock).state is RequestState.DONE
+        step = _finish(c.move_free("h1.0", 0.25, then=("d0.0a", 0.5)), clock)
+        # Turned back, the look-ahead's way holds; left turned, no way is found.
+        assert (step.state is RequestState.DONE) is turn_back, step.error
+    finally:
+        c.close()
 
 
 def test_bad_moves_say_why(climber: tuple[SimClimber, SimClock]) -> None:
