@@ -12,7 +12,8 @@ load and open the other gripper.
         │   │   load onto it), then move
         │   └── Detour: climb a route of other members (``bt.route``), then move;
         │       when that move fails, detour again from there
-        ├── Recognise the mapped member (the first look, else open and look again)
+        ├── Recognise the mapped member (the first look, else open, move to another hold
+        │   on the member if there is one, and look again)
         │   └── Recognise beam (``recognise_beam``), Hold securely: secure? and the load
         │       test, or (open, next approach, turn, grasp, secure? and the load test) x3,
         │       Is it the mapped member?
@@ -115,6 +116,16 @@ class MoveFreeGripper(ClimberAction):
 
     def request_from(self, climber: Climber) -> Request:
         return climber.move_free(self.member, self.at, self.tolerance, self.then)
+
+
+class MoveToAnotherHold(MoveFreeGripper):
+    """Move the open free gripper to another hold on its member before it looks again (the
+    climber does not choose a hold whose grasp was not secure again); when there is none,
+    SUCCESS all the same: it looks again where it is."""
+
+    def fail(self, reason: str) -> Status:
+        self.feedback_message = f"{reason}: looking again here"
+        return Status.SUCCESS
 
 
 class ShiftHold(ClimberAction):
@@ -498,6 +509,7 @@ def create_climb_to_member(
     no way to the member (even after shifting the hold) climbs a route of other members,
     each recognised and checked like this one, to where there is a way."""
     recognition = recognition_params(policy, confidence, budget, timeout_s, seed)
+    ahead = None if then is None else (then, then_at)
     looks = [
         py_trees.composites.Sequence(
             title,
@@ -515,7 +527,12 @@ def create_climb_to_member(
             ("First look", [], confidence),
             (
                 "Look again",
-                [Release("Open to look again", timeout_s=timeout_s)],
+                [
+                    Release("Open to look again", timeout_s=timeout_s),
+                    MoveToAnotherHold(
+                        "Move to another hold", member, at, tolerance, ahead, timeout_s
+                    ),
+                ],
                 LOOK_AGAIN_CONFIDENCE,
             ),
         )
@@ -526,12 +543,7 @@ def create_climb_to_member(
         children=[
             StartStep(),
             _move_or_shift(
-                member,
-                at,
-                tolerance,
-                None if then is None else (then, then_at),
-                timeout_s,
-                recognition if detour else None,
+                member, at, tolerance, ahead, timeout_s, recognition if detour else None
             ),
             py_trees.composites.Selector(
                 "Recognise the mapped member", memory=True, children=looks

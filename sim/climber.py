@@ -401,6 +401,8 @@ class SimClimber:
         def closed() -> None:
             self._holding[end] = True
             self._by_rule[end] = secure_grasp(obs, self.world.gripper.pad_names)[0]
+            if not self._by_rule[end]:
+                self.planner.insecure.add(here)  # not chosen again: another hold may be
             self._secure[end] = self._by_rule[end] and not self._load_test
             self._grasped[end] = (tm.member, aoa, seed, slippery)
 

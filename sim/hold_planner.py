@@ -201,6 +201,8 @@ class HoldPlanner:
         self.capacity, self.robot = capacity, robot or RobotMass()
         """With a capacity (a robot that load-tests), holds are weighed by their load."""
         self.seed = seed
+        self.insecure: set[Placement] = set()
+        """Holds whose grasp was not secure on this climb: no step chooses them again."""
         self.motion = JointPlanner(arm) if planner is None else JointPlanner(arm, planner)
         self._searches_left = SEARCHES_PER_STEP
         self._lookahead_checks = LOOKAHEAD_CHECKS
@@ -359,6 +361,8 @@ class HoldPlanner:
         ranked: list[tuple[float, float, float]] = []
         for tt in self._holds(index, t, tolerance):
             for angle in aoa_grid(STEP_DEG):
+                if Placement(index, tt, float(angle)) in self.insecure:
+                    continue
                 target = self.pose(Placement(index, tt, float(angle)))
                 if not self._within_reach(root_pose, target) or not self._gripper_fits(
                     target, index
