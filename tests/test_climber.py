@@ -248,6 +248,13 @@ def test_injected_faults(tower: Tower, world: GraspWorld, faults: ClimberFaults)
             assert obs.encoder_mm[1] == pytest.approx(c.world.gripper.actuator.stroke)
         assert not c.state.secure[free]
         assert "denied" in str(_finish(c.gripper(c.root).release(), clock).error)
+        # A hold whose grasp was not secure is not chosen again.
+        held = c.at[free]
+        assert held in c.planner.insecure
+        assert _finish(c.gripper(free).release(), clock).state is RequestState.DONE
+        again = _finish(c.move_free("h1.0", 0.2), clock)
+        assert again.state is RequestState.DONE, again.error
+        assert c.at[free] not in (None, held)
     finally:
         c.close()
 
