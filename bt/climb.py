@@ -184,6 +184,17 @@ class TestLoad(ClimberAction):
         return climber.test_load()
 
 
+class ClimberLeaf(RecogniseBeamLeaf):
+    """A leaf of the climbing skill's blackboard that asks the climber (``setup(climber=)``)."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name, namespace=CLIMB)
+        self.climber: Climber | None = None
+
+    def setup(self, **kwargs: Any) -> None:
+        self.climber = climber_of(self.name, kwargs)
+
+
 class SafetyMonitor(py_trees.behaviour.Behaviour):
     """RUNNING while a gripper holds the robot; FAILURE the tick both are open."""
 
@@ -235,27 +246,24 @@ class IsSecure(RecogniseBeamLeaf):
         return Status.SUCCESS
 
 
-class NextHoldApproach(RecogniseBeamLeaf):
-    """Choose the smallest reachable turn for another try at a secure grasp (none: the same
-    approach again, the grasp's pose varies)."""
+class NextHoldApproach(ClimberLeaf):
+    """Choose the reachable turn for another try at a secure grasp (``Climber.hold_turns``:
+    the approach most often secure for the profile; none: the same approach again, the
+    grasp's pose varies)."""
 
     def __init__(self, name: str = "Next approach to hold") -> None:
-        super().__init__(name, namespace=CLIMB)
+        super().__init__(name)
         self.bb.register_key("hold_shift_deg", access=Access.WRITE)
         self.writer = self.attach_blackboard_client(
             name=f"{name} writer", namespace=scoped(NAMESPACE)
         )
         self.writer.register_key("next_shift_deg", access=Access.WRITE)
-        self.climber: Climber | None = None
-
-    def setup(self, **kwargs: Any) -> None:
-        self.climber = climber_of(self.name, kwargs)
 
     def choose(self) -> float:
-        """The turn to make: the smallest the arm can; with none, grasp again in place."""
+        """The turn to make: the climber's best for holding; with none, grasp again in
+        place."""
         assert self.climber is not None
-        shifts = sorted(self.climber.reachable_shifts(), key=lambda s: (abs(s), s)) or [0.0]
-        return shifts[0]
+        return [*self.climber.hold_turns(), 0.0][0]
 
     def update(self) -> Status:
         shift = self.choose()
@@ -265,18 +273,14 @@ class NextHoldApproach(RecogniseBeamLeaf):
         return Status.SUCCESS
 
 
-class LeavesNextStep(RecogniseBeamLeaf):
+class LeavesNextStep(ClimberLeaf):
     """SUCCESS when the free gripper's hold leaves the next step a start
     (``Climber.planned_turn`` is None); FAILURE with the turn back to the planned approach
     in ``/climb/turn_back_deg`` otherwise (not a failure of the step: the turn follows)."""
 
     def __init__(self, name: str = "Hold leaves the next step a start?") -> None:
-        super().__init__(name, namespace=CLIMB)
+        super().__init__(name)
         self.bb.register_key("turn_back_deg", access=Access.WRITE)
-        self.climber: Climber | None = None
-
-    def setup(self, **kwargs: Any) -> None:
-        self.climber = climber_of(self.name, kwargs)
 
     def update(self) -> Status:
         assert self.climber is not None
@@ -300,20 +304,16 @@ class TurnBack(NextHoldApproach):
         return float(self.bb.turn_back_deg)
 
 
-class IsMappedMember(RecogniseBeamLeaf):
+class IsMappedMember(ClimberLeaf):
     """SUCCESS when the recognised member is the profile the map gives the route member."""
 
     def __init__(self, name: str, member: str, expect: str | None) -> None:
-        super().__init__(name, namespace=CLIMB)
+        super().__init__(name)
         self.member, self.expect = member, expect
         self.reader = self.attach_blackboard_client(
             name=f"{name} reader", namespace=scoped(NAMESPACE)
         )
         self.reader.register_key("member", access=Access.READ)
-        self.climber: Climber | None = None
-
-    def setup(self, **kwargs: Any) -> None:
-        self.climber = climber_of(self.name, kwargs)
 
     def update(self) -> Status:
         assert self.climber is not None
@@ -375,6 +375,20 @@ class RecordStep(StartStep):
         return Status.SUCCESS
 
 
+def _regrasp(
+    turn: NextHoldApproach,
+    timeout_s: float,
+    names: tuple[str, str, str] = ("Open", "Turn", "Grasp again"),
+) -> list[py_trees.behaviour.Behaviour]:
+    """Open, turn by what ``turn`` chooses, grasp again (the three leaves' ``names``)."""
+    return [
+        Release(names[0], timeout_s=timeout_s),
+        turn,
+        Rotate(names[1], timeout_s=timeout_s),
+        Grasp(names[2], timeout_s=timeout_s),
+    ]
+
+
 def _hold_securely(timeout_s: float) -> py_trees.behaviour.Behaviour:
     """Secure? and load-tested, or (open, next reachable approach, turn, grasp again,
     secure? and load-tested), three times."""
@@ -382,10 +396,7 @@ def _hold_securely(timeout_s: float) -> py_trees.behaviour.Behaviour:
         "Regrasp to hold",
         memory=True,
         children=[
-            Release("Open", timeout_s=timeout_s),
-            NextHoldApproach(),
-            Rotate("Turn", timeout_s=timeout_s),
-            Grasp("Grasp again", timeout_s=timeout_s),
+            *_regrasp(NextHoldApproach(), timeout_s),
             IsSecure("Secure now?"),
             TestLoad("Load test again", timeout_s=timeout_s),
         ],
@@ -408,10 +419,11 @@ def _keep_planned_approach(timeout_s: float) -> py_trees.behaviour.Behaviour:
         "Turn back to the planned approach",
         memory=True,
         children=[
-            Release("Open to turn back", timeout_s=timeout_s),
-            TurnBack(),
-            Rotate("Turn back", timeout_s=timeout_s),
-            Grasp("Grasp at the planned approach", timeout_s=timeout_s),
+            *_regrasp(
+                TurnBack(),
+                timeout_s,
+                ("Open to turn back", "Turn back", "Grasp at the planned approach"),
+            ),
             _hold_securely(timeout_s),
         ],
     )

@@ -109,6 +109,9 @@ class ZenohClimber(Closeable):
     def reachable_shifts(self) -> list[float]:
         return [float(s) for s in self._query("reachable")["shifts"]]
 
+    def hold_turns(self) -> list[float]:
+        return [float(s) for s in self._query("hold_turns")["shifts"]]
+
     def planned_turn(self) -> float | None:
         shift = self._query("planned_turn")["shift"]
         return None if shift is None else float(shift)

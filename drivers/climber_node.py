@@ -105,6 +105,8 @@ class ClimberNode(Closeable):
             self.finish(c.test_load())
         elif op == "reachable":
             out["shifts"] = c.reachable_shifts()
+        elif op == "hold_turns":
+            out["shifts"] = c.hold_turns()
         elif op == "planned_turn":
             out["shift"] = c.planned_turn()
         elif op == "map":

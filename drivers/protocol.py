@@ -165,6 +165,7 @@ CLIMBER_REQUESTS: Mapping[str, type[Payload]] = {
     "move": Move,
     "shift": Shift,
     "reachable": NoArguments,
+    "hold_turns": NoArguments,
     "planned_turn": NoArguments,
     "state": NoArguments,
     "map": MapMember,
@@ -232,7 +233,8 @@ def parse_rig_request(op: str, payload: bytes | None) -> dict[str, Any]:
 def parse_climber_request(op: str, payload: bytes | None) -> dict[str, Any]:
     """Validate a climbing-robot request: move ``{"member", "t", "tolerance"?, "then"?}``,
     shift ``{"member", "t"}``, map ``{"member"}``, route ``{"goal", "avoid"?}``, reachable,
-    planned_turn, state and load_test ``{}`` (members are checked against the node's tower)."""
+    hold_turns, planned_turn, state and load_test ``{}`` (members are checked against the
+    node's tower)."""
     return _parse(CLIMBER_REQUESTS, "climber ", op, payload)
 
 

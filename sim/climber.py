@@ -276,6 +276,20 @@ class SimClimber:
             return []
         return sorted(float(wrap_aoa(a - here.angle_deg)) for a in self._reachable_ring().route)
 
+    def hold_turns(self) -> list[float]:
+        here = self.at[1 - self._root]
+        if here is None:
+            return []
+        tm = self.tower.members[here.member]
+
+        def worse(shift: float) -> tuple[bool, float, float, float]:
+            angle = float(wrap_aoa(here.angle_deg + shift))
+            failed = Placement(here.member, here.t, angle) in self.planner.insecure
+            rate = self.planner.rates.rate(tm.member, tm.section_aoa(angle))
+            return failed, -rate, abs(shift), shift
+
+        return sorted(self.reachable_shifts(), key=worse)
+
     def planned_turn(self) -> float | None:
         here = self.at[1 - self._root]
         if here is None or self._planned is None:

@@ -61,6 +61,13 @@ class Climber(Protocol):
         """The rotations the free gripper can make about its member from where it is."""
         ...
 
+    def hold_turns(self) -> list[float]:
+        """The reachable rotations (``reachable_shifts``), best first for another try at a
+        secure grasp: by the robot's own measure of how often a grasp at that approach is
+        secure for the member's profile (an approach whose grasp was not secure on this climb
+        last), then the smaller turn."""
+        ...
+
     def planned_turn(self) -> float | None:
         """The turn that takes the free gripper back to the approach its move planned, when
         the hold the recognition's regrasps turned it to would leave the next step no start

@@ -130,6 +130,13 @@ def test_reachable_turns_are_real(climber: tuple[SimClimber, SimClock]) -> None:
     shifts = c.reachable_shifts()
     assert shifts
     assert all(s % 10 == 0 and s != 0 for s in shifts)
+    # The turns to try for a secure grasp: the same ones, the most often secure first.
+    here, tm = c.at[1 - c.root], c.tower.members[c.names.index("h1.0")]
+    assert here is not None
+    rates = [c.planner.rates.rate(tm.member, tm.section_aoa(here.angle_deg + s)) for s in shifts]
+    turns = c.hold_turns()
+    assert sorted(turns) == sorted(shifts)
+    assert c.planner.rates.rate(tm.member, tm.section_aoa(here.angle_deg + turns[0])) == max(rates)
     free = c.gripper(1 - c.root)
     for pick in (lambda s: min(s, key=abs), max, min):
         shift = pick(shifts)

@@ -84,6 +84,7 @@ def test_the_climber_node_refuses_what_it_must(node: ClimberProcess) -> None:
         moved = climber.move_free("h1.0", 0.2)
         assert _wait(moved, 60.0) is RequestState.DONE
         assert climber.reachable_shifts()
+        assert sorted(climber.hold_turns()) == sorted(climber.reachable_shifts())
         assert climber.planned_turn() is None  # at the hold its move planned
     with open_session("client", connect=[node.endpoint]) as session:
         for op, payload in [("move", "{}"), ("move", '{"member": "h1.0", "t": 2}'), ("fly", "")]:
