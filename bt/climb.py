@@ -414,7 +414,8 @@ def _hold_securely(timeout_s: float) -> py_trees.behaviour.Behaviour:
 def _keep_planned_approach(timeout_s: float) -> py_trees.behaviour.Behaviour:
     """The load goes onto a hold that leaves the next step a start: when the regrasps
     turned the free gripper to one that does not, open, turn back to the approach the move
-    planned and hold securely there (the other gripper holding all the while)."""
+    planned and hold securely there (the other gripper holding all the while); when no grasp
+    there is secure, hold securely wherever it can (as without the turn back)."""
     back = py_trees.composites.Sequence(
         "Turn back to the planned approach",
         memory=True,
@@ -428,7 +429,9 @@ def _keep_planned_approach(timeout_s: float) -> py_trees.behaviour.Behaviour:
         ],
     )
     return py_trees.composites.Selector(
-        "Keep the planned approach", memory=True, children=[LeavesNextStep(), back]
+        "Keep the planned approach",
+        memory=True,
+        children=[LeavesNextStep(), back, _hold_securely(timeout_s)],
     )
 
 
