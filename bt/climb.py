@@ -293,6 +293,20 @@ class LeavesNextStep(ClimberLeaf):
         return Status.FAILURE
 
 
+class FreeGripperHolds(ClimberLeaf):
+    """SUCCESS when the free gripper is closed on its member (a grasp cut short, by a
+    silent driver say, ends open: then its last reading is not this hold's)."""
+
+    def __init__(self, name: str = "Free gripper holds?") -> None:
+        super().__init__(name)
+
+    def update(self) -> Status:
+        assert self.climber is not None
+        holds = self.climber.state.holding[1 - self.climber.root]
+        self.feedback_message = "holding" if holds else "open"
+        return Status.SUCCESS if holds else Status.FAILURE
+
+
 class TurnBack(NextHoldApproach):
     """Turn by ``/climb/turn_back_deg``: back to the approach the move planned."""
 
@@ -431,7 +445,15 @@ def _keep_planned_approach(timeout_s: float) -> py_trees.behaviour.Behaviour:
     return py_trees.composites.Selector(
         "Keep the planned approach",
         memory=True,
-        children=[LeavesNextStep(), back, _hold_securely(timeout_s)],
+        children=[
+            LeavesNextStep(),
+            back,
+            py_trees.composites.Sequence(
+                "Hold where it is",
+                memory=True,
+                children=[FreeGripperHolds(), _hold_securely(timeout_s)],
+            ),
+        ],
     )
 
 

@@ -230,8 +230,10 @@ def test_with_load_tests_the_robot_moves_only_onto_grasps_that_carried_it(
         slipped = [r for r in climber.loads if not r.held]
         assert held  # the robot (2 kg) hung on some holds of the test tower ...
         assert slipped  # ... and others slipped under it, each before the old grasp opened
-        # Every member the robot came to hang on had carried its load first.
-        assert [h.member for h in climber.holds[1:]] == held
+        # Every member the robot came to hang on had carried its load first (a hold that
+        # carried it may still be left for the planned approach, and tested again).
+        hung = [h.member for h in climber.holds[1:]]
+        assert all(hung.count(m) <= held.count(m) for m in hung)
         assert climber.state.holding[climber.root]
         if result.status == "FAILURE":
             assert result.reason.startswith("not secure:"), result.reason
