@@ -5,6 +5,7 @@ to it (tests/groot2_client.py): the whole tree, then the statuses changing as it
 from __future__ import annotations
 
 import json
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -24,8 +25,22 @@ MISSION = Path(__file__).resolve().parents[1] / "missions" / "inspect_pair.xml"
 CLIENT = Path(__file__).with_name("groot2_client.py")
 
 
+def _free_port_pair() -> int:
+    """A port free together with the next one: the publisher binds both (REQ/REP, PUB)."""
+    for _ in range(50):
+        port = _free_port()
+        with socket.socket() as a, socket.socket() as b:
+            try:
+                a.bind(("", port))
+                b.bind(("", port + 1))
+            except OSError:
+                continue
+        return port
+    raise RuntimeError("no two consecutive free ports on loopback")
+
+
 def test_groot2_sees_the_whole_tree_then_its_statuses_change(small_model: TactileModel) -> None:
-    port = _free_port()
+    port = _free_port_pair()
     clients: list[subprocess.Popen[str]] = []
     trees: list[etree._Element] = []
 
@@ -69,7 +84,7 @@ def test_groot2_sees_the_whole_tree_then_its_statuses_change(small_model: Tactil
 
 
 def test_a_port_in_use_is_refused_by_name() -> None:
-    port = _free_port()
+    port = _free_port_pair()
     mission = load_mission(MISSION)
     root = build_tree(mission)
     with (
