@@ -1,4 +1,5 @@
-"""The belief over (member, AoA) pairs: a ring of AoAs per member, kept with filterpy.
+"""The belief over (member, AoA) pairs: a ring of AoAs per member, kept as filterpy's
+discrete Bayes filter keeps one.
 
 ``predict`` follows a commanded rotation of the gripper (a circular shift of every member's
 ring, convolved with the rotation-error kernel); ``update`` multiplies in a likelihood.
@@ -9,8 +10,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from filterpy.discrete_bayes import normalize, predict, update
+from filterpy.discrete_bayes import normalize, update
 from numpy.typing import NDArray
+from scipy.ndimage import convolve
 
 DEFAULT_ROTATION_KERNEL = (0.05, 0.9, 0.05)
 """Probability that a commanded rotation lands one grid step short, on target, one past."""
@@ -58,7 +60,9 @@ class Belief:
     def predict(self, shift_deg: float) -> None:
         """The gripper turned by ``shift_deg``: every AoA moves by it, give or take a step."""
         k = self.shift_steps(shift_deg)
-        self.p = np.stack([predict(ring, k, self.kernel, mode="wrap") for ring in self.p])
+        # filterpy's predict step (roll, then convolve wrapping round), every ring at once: a
+        # kernel one member high never mixes members.
+        self.p = convolve(np.roll(self.p, k, axis=1), self.kernel[None, :], mode="wrap")
 
     def update(self, likelihood: NDArray[np.float64]) -> float:
         """Bayes' rule with a likelihood of the same shape as the belief; the log of the

@@ -121,35 +121,54 @@ class FlatForest:
         if not np.allclose(sums, 1.0):
             raise ForestFormatError("forest leaves' votes do not sum to one")
 
-    def _leaves(self, x: NDArray[np.float64]) -> NDArray[np.int32]:
+    def _leaves(self, X: NDArray[np.float64]) -> NDArray[np.int32]:
+        """The leaf every tree reaches for one sample (trees) or each row of ``X`` (rows,
+        trees)."""
         node = self.roots
+        flat, row_start = X, None
+        if X.ndim == 2:  # the rows' features, end to end; each row's offset into them
+            node = np.broadcast_to(node, (len(X), self.n_trees))
+            flat, row_start = X.ravel(), np.arange(0, X.size, X.shape[1])[:, None]
         step, feature, threshold = self._step, self.feature, self.threshold
         while True:
-            nxt = step[node, (x[feature[node]] > threshold[node]).view(np.int8)]
+            at = feature[node]
+            if row_start is not None:
+                at += row_start
+            nxt = step[node, (flat[at] > threshold[node]).view(np.int8)]
             if np.array_equal(nxt, node):
                 return node
             node = nxt
 
     def _votes(self, leaves: NDArray[np.int32]) -> NDArray[np.float64]:
-        start = self.value_ptr[leaves]
-        length = self.value_ptr[leaves + 1] - start
+        """Each row's summed sparse leaf votes over the trees, divided by their number."""
+        leaves = leaves.reshape(-1, self.n_trees)
+        start = self.value_ptr[leaves].ravel()
+        length = self.value_ptr[leaves + 1].ravel() - start
         total = int(length.sum())
-        # Gather every reached leaf's sparse votes, trees in order (as sklearn sums them).
+        # Gather every reached leaf's sparse votes, row by row and trees in order within a
+        # row (as sklearn sums them), each row's classes in a bin range of its own.
         idx = np.repeat(start - np.concatenate([[0], np.cumsum(length)[:-1]]), length)
         idx += np.arange(total)
+        row = np.repeat(np.arange(len(leaves)), length.reshape(leaves.shape).sum(axis=1))
         summed = np.bincount(
-            self.value_class[idx], weights=self.value[idx], minlength=self.n_classes
+            row * self.n_classes + self.value_class[idx],
+            weights=self.value[idx],
+            minlength=len(leaves) * self.n_classes,
         )
-        return np.asarray(summed / self.n_trees)
+        return np.asarray(summed.reshape(len(leaves), self.n_classes) / self.n_trees)
 
     def vote_fractions(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """The forest's class probabilities for one sample (``predict_proba`` of one row)."""
-        return self._votes(self._leaves(np.asarray(x, dtype=np.float64)))
+        return self._votes(self._leaves(np.asarray(x, dtype=np.float64))).reshape(-1)
 
     def predict_proba(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Vote fractions for many samples (rows of ``X``)."""
+        """Vote fractions for many samples (rows of ``X``), all walked at once."""
         X = np.asarray(X, dtype=np.float64)
-        return np.array([self.vote_fractions(x) for x in X]).reshape(len(X), self.n_classes)
+        if X.ndim != 2:
+            raise InputError(f"expected a 2-D array of samples, got shape {X.shape}")
+        if not len(X):
+            return np.zeros((0, self.n_classes))
+        return self._votes(self._leaves(X))
 
     def arrays(self) -> dict[str, NDArray[np.generic]]:
         return {name: getattr(self, name) for name in ARRAYS}

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from joblib import Parallel, delayed
 from numpy.typing import NDArray
 from sklearn.ensemble import RandomForestClassifier
 
@@ -526,32 +527,57 @@ def open_set_replays(
     through a whole forest, as a recognition meets them (out-of-bag votes, from about a
     third of the trees, would make known members look less familiar than they are). The
     inner forests' votes are read with the ``calibration`` (vote power and floor) of the
-    model the test is for, so that the evidence is on that model's scale."""
-    X = ds.features(encoder=use_encoder)
-    aoa = ds.aoa_deg.astype(np.float64)
-    half = ds.grasp % 2
+    model the test is for, so that the evidence is on that model's scale. The members are
+    left out in parallel, ``n_jobs`` at a time."""
+    tasks = (
+        delayed(_left_out_replays)(ds, str(m), i, n_trees, use_encoder, seed, calibration)
+        for i, m in enumerate(np.unique(ds.member))
+    )
     known: list[list[float]] = []
     unknown: list[list[float]] = []
-    for i, m in enumerate(np.unique(ds.member)):
-        others = ds.member != m
-        inner, _, _ = _fit(ds.subset(others & (half == i % 2)), n_trees, use_encoder, seed, n_jobs)
-        inner = replace(inner, vote_power=calibration[0], vote_floor=calibration[1])
-        for rows, repeats, out in (
-            (others & (half != i % 2), 1, known),
-            (~others, 2, unknown),
-        ):
-            votes = inner.forest.predict_proba(X[rows])
-            out += replay_evidence(
-                inner, votes, ds.member[rows], aoa[rows], repeats=repeats, seed=seed + i
-            )
+    for k, u in Parallel(n_jobs=n_jobs)(tasks):
+        known += k
+        unknown += u
     return known, unknown
 
 
+def _left_out_replays(
+    ds: Dataset,
+    member: str,
+    i: int,
+    n_trees: int,
+    use_encoder: bool,
+    seed: int,
+    calibration: tuple[float, float],
+) -> tuple[list[list[float]], list[list[float]]]:
+    """The known and unknown replays of :func:`open_set_replays` without ``member`` (the
+    ``i``-th), from a forest trained on one half of the other members' grasps."""
+    X = ds.features(encoder=use_encoder)
+    aoa = ds.aoa_deg.astype(np.float64)
+    half = ds.grasp % 2
+    others = ds.member != member
+    train = ds.subset(others & (half == i % 2))
+    inner, _, _ = _fit(train, n_trees, use_encoder, seed, n_jobs=1, calibration=calibration)
+    out: tuple[list[list[float]], list[list[float]]] = ([], [])
+    for rows, repeats, replays in ((others & (half != i % 2), 1, out[0]), (~others, 2, out[1])):
+        votes = inner.forest.predict_proba(X[rows])
+        replays += replay_evidence(
+            inner, votes, ds.member[rows], aoa[rows], repeats=repeats, seed=seed + i
+        )
+    return out
+
+
 def _fit(
-    ds: Dataset, n_trees: int, use_encoder: bool, seed: int, n_jobs: int
+    ds: Dataset,
+    n_trees: int,
+    use_encoder: bool,
+    seed: int,
+    n_jobs: int,
+    calibration: tuple[float, float] | None = None,
 ) -> tuple[TactileModel, NDArray[np.float64], NDArray[np.int64]]:
-    """The forest, class statistics and vote calibration of ``ds``; its out-of-bag votes
-    and the class index of every grasp."""
+    """The forest, class statistics and vote calibration (fitted, or ``calibration``'s
+    vote power and floor) of ``ds``; its out-of-bag votes and the class index of every
+    grasp."""
     X = ds.features(encoder=use_encoder)
     labels = ds.labels("pair")
     rf = RandomForestClassifier(
@@ -567,7 +593,7 @@ def _fit(
     oob = np.nan_to_num(rf.oob_decision_function_)
     seen = oob.sum(axis=1) > 0
     confusion = oob_confusion(oob[seen], y[seen], len(classes))
-    power, floor = calibrate_votes(oob[seen], y[seen])
+    power, floor = calibration or calibrate_votes(oob[seen], y[seen])
     model = TactileModel(
         classes=classes,
         class_member=split[:, 0],

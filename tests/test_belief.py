@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from filterpy.discrete_bayes import predict
 
 from trusstouch.skills.belief import Belief
 from trusstouch.skills.catalogue import aoa_grid
@@ -43,6 +44,16 @@ def test_predict_shifts_each_ring_with_the_kernel() -> None:
     assert np.allclose(b.p[0], [0.66, 0.16, 0.02, 0.16])
     assert b.p.sum() == pytest.approx(1.0)
     assert np.allclose(b.p[1], 0.0)  # the rings never mix members
+
+
+def test_predict_equals_filterpys_predict_ring_by_ring() -> None:
+    rng = np.random.default_rng(3)
+    b = Belief(tuple("ABCDE"), aoa_grid(10), (0.1, 0.7, 0.2))  # a lopsided kernel
+    b.p = rng.random(b.p.shape)
+    for shift in (-50.0, 0.0, 30.0, 350.0):
+        expected = np.stack([predict(ring, b.shift_steps(shift), b.kernel) for ring in b.p])
+        b.predict(shift)
+        assert np.array_equal(b.p, expected), shift
 
 
 def test_predict_then_update_follows_a_rotation() -> None:
