@@ -58,6 +58,8 @@ class ArmGeometry:
 
 N_JOINTS = 7
 TIP = N_JOINTS  # link index of the tip gripper (fixed to the last roll link)
+LINKS = tuple(range(-1, TIP + 1))
+"""The robot's parts for Bullet: the root gripper (the base, -1), the arm links, the tip."""
 _JOINTS = list(range(N_JOINTS))
 POS_TOL_M = 0.002
 ANGLE_TOL_RAD = np.deg2rad(1.5)
@@ -328,7 +330,7 @@ class Arm:
         pb.resetBasePositionAndOrientation(
             self.probe, pose.position.tolist(), quaternion(pose.rotation), physicsClientId=cl
         )
-        for j in self._near(self.probe, -1, CLEARANCE_M):
+        for _, j in self._near(self.probe, (-1,), CLEARANCE_M):
             if j not in members and pb.getClosestPoints(
                 self.probe, self.truss.bodies[j], CLEARANCE_M, physicsClientId=cl
             ):
@@ -342,39 +344,38 @@ class Arm:
         least = up_to
         with self.kept():
             self.set_joints(q)
-            for link in range(-1, TIP + 1):
-                for j in self._near(self.body, link, up_to):
-                    if (link, j) in allowed:
-                        continue
-                    for c in pb.getClosestPoints(
-                        self.body, self.truss.bodies[j], up_to, linkIndexA=link, physicsClientId=cl
-                    ):
-                        least = min(least, float(c[8]))
+            for link, j in self._near(self.body, LINKS, up_to):
+                if (link, j) in allowed:
+                    continue
+                for c in pb.getClosestPoints(
+                    self.body, self.truss.bodies[j], up_to, linkIndexA=link, physicsClientId=cl
+                ):
+                    least = min(least, float(c[8]))
         return max(least, 0.0)
 
-    def _near(self, body: int, link: int, margin: float) -> list[int]:
-        """The members whose bounding boxes come within ``margin`` of a link's (Bullet's
-        broadphase names them; only those are measured)."""
+    def _near(self, body: int, links: tuple[int, ...], margin: float) -> list[tuple[int, int]]:
+        """The (link, member) pairs whose bounding boxes come within ``margin`` of each
+        other, link by link and members in order: only those are measured. (The members'
+        boxes are fixed; the links' are Bullet's, for the pose they were last set to.)"""
         cl = self.client
-        lo, hi = pb.getAABB(body, link, physicsClientId=cl)
-        found = pb.getOverlappingObjects(
-            np.asarray(lo) - margin, np.asarray(hi) + margin, physicsClientId=cl
-        )
-        members = (self.truss.member_of.get(b) for b, _ in found or ())
-        return sorted({j for j in members if j is not None})
+        boxes = [pb.getAABB(body, link, physicsClientId=cl) for link in links]
+        lo = np.asarray([b[0] for b in boxes]) - margin
+        hi = np.asarray([b[1] for b in boxes]) + margin
+        t = self.truss
+        near = np.all((lo[:, None] <= t.box_hi[None]) & (hi[:, None] >= t.box_lo[None]), axis=2)
+        return [(links[i], int(j)) for i, j in zip(*np.nonzero(near), strict=True)]
 
     def _hits(self, q: Vec, allowed: set[tuple[int, int]]) -> str | None:
         self.set_joints(q)
         cl = self.client
-        for link in range(-1, TIP + 1):
-            for j in self._near(self.body, link, CLEARANCE_M):
-                if (link, j) in allowed:
-                    continue
-                body = self.truss.bodies[j]
-                if pb.getClosestPoints(
-                    self.body, body, CLEARANCE_M, linkIndexA=link, physicsClientId=cl
-                ):
-                    return f"{_link_name(link)} hits {self.truss.tower.members[j].name}"
+        for link, j in self._near(self.body, LINKS, CLEARANCE_M):
+            if (link, j) in allowed:
+                continue
+            body = self.truss.bodies[j]
+            if pb.getClosestPoints(
+                self.body, body, CLEARANCE_M, linkIndexA=link, physicsClientId=cl
+            ):
+                return f"{_link_name(link)} hits {self.truss.tower.members[j].name}"
         return self._self_hit()
 
     def _capsules(self) -> tuple[Vec, Vec]:

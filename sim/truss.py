@@ -246,8 +246,11 @@ class TrussWorld:
                 physicsClientId=self.client,
             )
             self.bodies.append(int(body))
-        self.member_of = {b: i for i, b in enumerate(self.bodies)}
         pb.performCollisionDetection(physicsClientId=self.client)  # fills the broadphase
+        boxes = [pb.getAABB(b, physicsClientId=self.client) for b in self.bodies]
+        self.box_lo = np.asarray([b[0] for b in boxes], dtype=np.float64).reshape(-1, 3)
+        self.box_hi = np.asarray([b[1] for b in boxes], dtype=np.float64).reshape(-1, 3)
+        """The members' bounding boxes (they never move), for the arm's broadphase."""
 
     def close(self) -> None:
         pb.disconnect(physicsClientId=self.client)
