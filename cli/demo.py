@@ -12,16 +12,18 @@ from one HTML page.
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 import sys
 import time
 from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from markupsafe import Markup
 
 from trusstouch.bt.missions import load_mission, route_targets
-from trusstouch.bt.runner import jsonl_sink, read_log
+from trusstouch.bt.runner import RunResult, jsonl_sink, read_log
 from trusstouch.cli.compose import run_mission
 from trusstouch.reports.aoa_convention import aoa_convention_figure
 from trusstouch.reports.dataset_plots import pattern_pair_figure, summed_fsr_figure
@@ -40,7 +42,7 @@ from trusstouch.sim.grasp import GraspWorld
 from trusstouch.sim.gripper_description import load_gripper
 from trusstouch.skills.catalogue import load_catalogue
 from trusstouch.skills.dataset import load_dataset
-from trusstouch.skills.model import train_model
+from trusstouch.skills.model import TactileModel, train_model
 from trusstouch.studies.recognition_report import write_recognition_report
 from trusstouch.studies.recognition_study import run_recognition_study
 
@@ -55,7 +57,26 @@ INTRO = Markup(
 DEFAULT_MISSION = Path("missions/tower_inspection.yaml")
 
 
+DEMO_TAUS = (0.15,)
+"""The thesis policy's threshold in the demo's study: the one of the thesis's worked examples
+(``trusstouch study recognition`` sweeps five)."""
 EXAMPLE_GRASPS = (("L50x50x5", 40.0), ("T50x50x6", 0.0), ("IPE80", 90.0), ("SHS50x50x4", 30.0))
+
+
+def climb_mission(
+    mission_file: Path, model_file: Path, log_file: Path
+) -> tuple[RunResult, ClimbRecord, float]:
+    """The tower mission with its log: its result, the robot's record and the wall time."""
+    records: list[ClimbRecord] = []
+    t0 = time.perf_counter()
+    with open(log_file, "w") as log:
+        run = run_mission(
+            load_mission(mission_file),
+            TactileModel.load(model_file),
+            [jsonl_sink(log)],
+            on_climber=lambda c: records.append(ClimbRecord.of(c)),
+        )
+    return run, records[0], time.perf_counter() - t0
 
 
 def run_demo(
@@ -95,26 +116,32 @@ def run_demo(
     print("[5/8] realism report")
     realism = realism_report(ds, catalogue, out_dir / "realism")
     print(f"[6/8] training the recogniser's model -> {out_dir / 'model.model'}")
-    # Without the open-set test (43 s more on set 3, over the demo's budget): the tower
+    # Without the open-set test (half a minute more on set 3, over the budget): the tower
     # holds only members the model knows; the study below fits and measures the test.
     model = train_model(ds, open_set=False)
     model.save(out_dir / "model.model")
-    print("[7/8] recognition study: every starting pair, replay and closed loop")
-    rec = run_recognition_study(
-        data, out_dir / "recognition", workers=workers, stride=recognition_stride
+    # The mission plans on one core; the study keeps both busy only part of the time. The
+    # mission climbs in a process of its own beside it (in simulated time, so the same).
+    print(
+        f"[7/8] tower-inspection mission {mission_file} on the embedded simulator, in a "
+        "process of its own"
     )
-    write_recognition_report(rec, out_dir / "recognition")
-    print(f"[8/8] tower-inspection mission {mission_file} on the embedded simulator")
     mission = load_mission(mission_file)
-    records: list[ClimbRecord] = []
-    t0 = time.perf_counter()
-    with open(out_dir / "mission.jsonl", "w") as log:
-        run = run_mission(
-            mission,
-            model,
-            [jsonl_sink(log)],
-            on_climber=lambda c: records.append(ClimbRecord.of(c)),
+    spawn = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=1, mp_context=spawn) as pool:
+        climb = pool.submit(
+            climb_mission, mission_file, out_dir / "model.model", out_dir / "mission.jsonl"
         )
+        print("[8/8] recognition study: every starting pair, replay and closed loop")
+        rec = run_recognition_study(
+            data,
+            out_dir / "recognition",
+            workers=workers,
+            stride=recognition_stride,
+            taus=DEMO_TAUS,
+        )
+        write_recognition_report(rec, out_dir / "recognition")
+        run, record, climb_wall_s = climb.result()
     route = [(t.member, t.at) for t in route_targets(mission)]
     write_replay(read_log(out_dir / "mission.jsonl"), out_dir / "replay.html", mission.name)
     tower_page = write_tower_report(
@@ -122,12 +149,12 @@ def run_demo(
         catalogue,
         mission.name,
         run,
-        records[0],
-        time.perf_counter() - t0,
+        record,
+        climb_wall_s,
         route,
     )
     print(f"       {run.status}: {run.reason} ({run.sim_s:.0f} simulated s) -> {tower_page}")
-    tower_rows = member_rows(catalogue, records[0], run, route)
+    tower_rows = member_rows(catalogue, record, run, route)
     rec_rows = [
         [
             r["mode"],
