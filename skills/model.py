@@ -529,8 +529,9 @@ def open_set_replays(
     inner forests' votes are read with the ``calibration`` (vote power and floor) of the
     model the test is for, so that the evidence is on that model's scale. The members are
     left out in parallel, ``n_jobs`` at a time."""
+    X = ds.features(encoder=use_encoder)
     tasks = (
-        delayed(_left_out_replays)(ds, str(m), i, n_trees, use_encoder, seed, calibration)
+        delayed(_left_out_replays)(ds, X, str(m), i, n_trees, use_encoder, seed, calibration)
         for i, m in enumerate(np.unique(ds.member))
     )
     known: list[list[float]] = []
@@ -543,6 +544,7 @@ def open_set_replays(
 
 def _left_out_replays(
     ds: Dataset,
+    X: NDArray[np.float64],
     member: str,
     i: int,
     n_trees: int,
@@ -551,8 +553,8 @@ def _left_out_replays(
     calibration: tuple[float, float],
 ) -> tuple[list[list[float]], list[list[float]]]:
     """The known and unknown replays of :func:`open_set_replays` without ``member`` (the
-    ``i``-th), from a forest trained on one half of the other members' grasps."""
-    X = ds.features(encoder=use_encoder)
+    ``i``-th), from a forest trained on one half of the other members' grasps (``X``: the
+    inputs of ``ds``'s grasps)."""
     aoa = ds.aoa_deg.astype(np.float64)
     half = ds.grasp % 2
     others = ds.member != member
