@@ -7,9 +7,10 @@ load and open the other gripper.
     └── Steps
         ├── Start step
         ├── Move, shift or detour (the first that succeeds)
-        │   ├── Move the free gripper
+        │   ├── Move the free gripper (to a hold from which the next member is in reach)
         │   ├── Shift the hold along the held member (grasp, hold securely, move the
         │   │   load onto it), then move
+        │   ├── Move the free gripper to a hold from which the next member is not in reach
         │   └── Detour: climb a route of other members (``bt.route``), then move;
         │       when that move fails, detour again from there
         ├── Recognise the mapped member (the first look, else open, move to another hold
@@ -102,6 +103,9 @@ class ClimberAction(GripperAction):
 
 
 class MoveFreeGripper(ClimberAction):
+    """Move the free gripper to a hold on ``member`` (``Climber.move_free``); with
+    ``onward``, only to one that leaves ``then`` within reach."""
+
     def __init__(
         self,
         name: str,
@@ -110,12 +114,14 @@ class MoveFreeGripper(ClimberAction):
         tolerance: float,
         then: tuple[str, float] | None,
         timeout_s: float,
+        onward: bool = False,
     ) -> None:
         super().__init__(name, timeout_s)
         self.member, self.at, self.tolerance, self.then = member, at, tolerance, then
+        self.onward = onward
 
     def request_from(self, climber: Climber) -> Request:
-        return climber.move_free(self.member, self.at, self.tolerance, self.then)
+        return climber.move_free(self.member, self.at, self.tolerance, self.then, self.onward)
 
 
 class MoveToAnotherHold(MoveFreeGripper):
@@ -465,13 +471,15 @@ def _move_or_shift(
     timeout_s: float,
     detour: dict[str, Any] | None,
 ) -> py_trees.behaviour.Behaviour:
-    """Move the free gripper to ``member``; when there is no way from here, shift the hold
-    along the held member first (grasp there, hold securely, move the load onto it), then
-    move; failing that, with ``detour`` (the recognition's parameters), climb a route to a
-    member from which there is a way, then move."""
+    """Move the free gripper to ``member`` (to a hold from which ``then`` is within reach,
+    when there is a next member); when there is no way from here, shift the hold along the
+    held member first (grasp there, hold securely, move the load onto it), then move;
+    failing that, move to the best hold there is (``then`` out of reach from it: the next
+    step shifts or detours), then, with ``detour`` (the recognition's parameters), climb a
+    route to a member from which there is a way, then move."""
 
-    def move(title: str) -> MoveFreeGripper:
-        return MoveFreeGripper(title, member, at, tolerance, then, timeout_s)
+    def move(title: str, onward: bool = False) -> MoveFreeGripper:
+        return MoveFreeGripper(title, member, at, tolerance, then, timeout_s, onward)
 
     shift = py_trees.composites.Sequence(
         "Shift the hold, then move",
@@ -485,7 +493,12 @@ def _move_or_shift(
             move("Move the free gripper again"),
         ],
     )
-    ways: list[py_trees.behaviour.Behaviour] = [move("Move the free gripper"), shift]
+    ways: list[py_trees.behaviour.Behaviour] = [
+        move("Move the free gripper", onward=then is not None),
+        shift,
+    ]
+    if then is not None:
+        ways.append(move("Move the free gripper, the next member out of reach"))
     if detour is not None:
         # Imported here: the route skill builds its steps with this module's subtree.
         from trusstouch.bt.route import ClimbRoute

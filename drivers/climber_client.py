@@ -91,10 +91,13 @@ class ZenohClimber(Closeable):
         t: float,
         tolerance: float = 0.25,
         then: tuple[str, float] | None = None,
+        onward: bool = False,
     ) -> ZenohRequest:
         body: dict[str, Any] = {"member": member, "t": t, "tolerance": tolerance}
         if then is not None:
             body["then"] = [then[0], then[1]]
+        if onward:
+            body["onward"] = True
         return self._request("move", body)
 
     def shift_hold(self, toward: str, t: float) -> ZenohRequest:

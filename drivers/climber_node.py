@@ -95,7 +95,8 @@ class ClimberNode(Closeable):
             tolerance = float(body.get("tolerance", DEFAULT_TOLERANCE))
             then = body.get("then")
             ahead = None if then is None else (str(then[0]), float(then[1]))
-            self.finish(c.move_free(member, float(body["t"]), tolerance, ahead))
+            onward = bool(body.get("onward", False))
+            self.finish(c.move_free(member, float(body["t"]), tolerance, ahead, onward))
         elif op == "shift":
             self.finish(c.shift_hold(member, float(body["t"])))
         elif op == "route":

@@ -124,6 +124,7 @@ class Move(Payload):
     t: Fraction
     tolerance: Annotated[StrictFloat, Field(ge=0.0, le=0.5)] | None = None
     then: tuple[StrictStr, Fraction] | None = None
+    onward: StrictBool = False
 
 
 class Shift(Payload):
@@ -231,10 +232,10 @@ def parse_rig_request(op: str, payload: bytes | None) -> dict[str, Any]:
 
 
 def parse_climber_request(op: str, payload: bytes | None) -> dict[str, Any]:
-    """Validate a climbing-robot request: move ``{"member", "t", "tolerance"?, "then"?}``,
-    shift ``{"member", "t"}``, map ``{"member"}``, route ``{"goal", "avoid"?}``, reachable,
-    hold_turns, planned_turn, state and load_test ``{}`` (members are checked against the
-    node's tower)."""
+    """Validate a climbing-robot request: move ``{"member", "t", "tolerance"?, "then"?,
+    "onward"?}``, shift ``{"member", "t"}``, map ``{"member"}``, route ``{"goal",
+    "avoid"?}``, reachable, hold_turns, planned_turn, state and load_test ``{}`` (members
+    are checked against the node's tower)."""
     return _parse(CLIMBER_REQUESTS, "climber ", op, payload)
 
 

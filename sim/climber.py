@@ -20,12 +20,13 @@ from typing import Any
 
 import numpy as np
 
-from trusstouch.sim.arm import Arm, ArmGeometry
+from trusstouch.sim.arm import Arm, ArmGeometry, Vec
 from trusstouch.sim.grasp import GraspWorld
 from trusstouch.sim.hold_planner import (
     DEFAULT_TOLERANCE,
     REVERSED_SIGNS,
     WIDE_TOLERANCE,
+    FailureKind,
     HoldPlanner,
     MovePlan,
     Placement,
@@ -49,6 +50,9 @@ log = logging.getLogger(__name__)
 LOAD_STAGE_S = 1.0
 """The arm shifts each stage of a load test onto the new grasp over this long."""
 SLIP_FRICTION = 0.1
+PRIOR_GRASPS = 2.0
+"""How many grasps' evidence the secure-grasp rate of an approach (measured for its
+profile) counts as against the grasps made at that very hold (see ``hold_turns``)."""
 """The ``slip`` fault under a load test: the member keeps a tenth of its friction."""
 
 
@@ -163,6 +167,13 @@ class SimClimber:
         self.denied = 0
         self.plans: list[PlanRecord] = []
         self._ring: Ring | None = None
+        self._last_plan: tuple[tuple[Any, ...], MovePlan | PlanFailure] | None = None
+        """The last step planned, with what it was asked (see :meth:`plan_move`)."""
+        self._turned: dict[float, list[Vec]] = {}
+        """The free gripper's ways back to the approaches it turned from at its hold: the
+        turns it made, undone (always clear, and always a hold it may take)."""
+        self._tally: dict[Placement, tuple[int, int]] = {}
+        """Per hold: its grasps on this climb that were secure by the rule, and all of them."""
         self._planned: tuple[Placement, tuple[int, float] | None] | None = None
         """Where the free gripper's last move planned its hold, and the step a look-ahead
         found a way to from there (None when it found none: no reason to turn back)."""
@@ -222,6 +233,7 @@ class SimClimber:
         t: float,
         tolerance: float = DEFAULT_TOLERANCE,
         then: tuple[str, float] | None = None,
+        onward: bool = False,
     ) -> TimedRequest:
         free = 1 - self._root
         now = self.clock()
@@ -236,7 +248,7 @@ class SimClimber:
             return TimedRequest(self.clock, now, error=f"t = {t} is not along the member (0..1)")
         if not 0.0 <= tolerance <= 0.5:
             return TimedRequest(self.clock, now, error=f"tolerance {tolerance} is not in 0..0.5")
-        plan = self.plan_move(index, t, tolerance, ahead)
+        plan = self.plan_move(index, t, tolerance, ahead, onward=onward)
         if isinstance(plan, PlanFailure):
             return TimedRequest(self.clock, now, error=str(plan))
         return self._moving(free, plan, ahead)
@@ -251,6 +263,7 @@ class SimClimber:
             self.at[free] = plan.placement
             self._planned = (plan.placement, then if plan.ahead else None)
             self._ring = None
+            self._turned = {}
 
         now = self.clock()
         return TimedRequest(self.clock, now + self.arm.motion_s(self.arm.q, *path), on_done=arrived)
@@ -282,11 +295,12 @@ class SimClimber:
             return []
         tm = self.tower.members[here.member]
 
-        def worse(shift: float) -> tuple[bool, float, float, float]:
+        def worse(shift: float) -> tuple[float, float, float]:
             angle = float(wrap_aoa(here.angle_deg + shift))
-            failed = Placement(here.member, here.t, angle) in self.planner.insecure
+            secure, grasps = self._tally.get(Placement(here.member, here.t, angle), (0, 0))
             rate = self.planner.rates.rate(tm.member, tm.section_aoa(angle))
-            return failed, -rate, abs(shift), shift
+            held = (PRIOR_GRASPS * rate + secure) / (PRIOR_GRASPS + grasps)
+            return -held, abs(shift), shift
 
         return sorted(self.reachable_shifts(), key=worse)
 
@@ -332,34 +346,51 @@ class SimClimber:
         tolerance: float,
         then: tuple[int, float] | None = None,
         kind: str = "move",
+        onward: bool = False,
     ) -> MovePlan | PlanFailure:
         """Plan the free gripper's step to member ``index`` near ``t``, leaving ``then``
-        (member index, t) reachable (the robot does not move); the planning's wall time and
-        outcome go to :attr:`plans`."""
-        t0 = time.perf_counter()
-        plan = self.planner.plan_move(
-            self.arm.q.copy(),
-            self._at(self._root),
-            self.at[1 - self._root],
-            index,
-            t,
-            tolerance,
-            attempt=self.grasps,
-            then=then,
-        )
-        ok = isinstance(plan, MovePlan)
-        reason = "" if ok else str(plan)
+        (member index, t) reachable (with ``onward``, or fail; the robot does not move); the
+        planning's wall time and outcome go to :attr:`plans`. The same step asked again
+        before the robot has moved or grasped (after a refusal for ``onward``, say) is
+        answered with the same plan, without planning again."""
         name = self.names[index if then is None or kind == "move" else then[0]]
-        wall = time.perf_counter() - t0
-        self.plans.append(PlanRecord(name, wall, ok, reason, kind))
-        log.info("%s to %s planned in %.2f s: %s", kind, name, wall, reason or "ok")
+        asked = (self.arm.q.tobytes(), *self.at, self._root, index, t, tolerance, then)
+        asked += (self.grasps,)
+        if self._last_plan is not None and self._last_plan[0] == asked:
+            plan = self._last_plan[1]
+        else:
+            t0 = time.perf_counter()
+            plan = self.planner.plan_move(
+                self.arm.q.copy(),
+                self._at(self._root),
+                self.at[1 - self._root],
+                index,
+                t,
+                tolerance,
+                attempt=self.grasps,
+                then=then,
+            )
+            self._last_plan = (asked, plan)
+            wall = time.perf_counter() - t0
+            reason = "" if isinstance(plan, MovePlan) else str(plan)
+            self.plans.append(PlanRecord(name, wall, not reason, reason, kind))
+            log.info("%s to %s planned in %.2f s: %s", kind, name, wall, reason or "ok")
+        if onward and then is not None and isinstance(plan, MovePlan) and not plan.ahead:
+            step = f"move to {self.names[index]} at t = {t:.2f}"
+            onto = f"{self.names[then[0]]} next"
+            return PlanFailure(FailureKind.NO_ONWARD, self.names[index], step, onto)
         return plan
 
     def _reachable_ring(self) -> Ring:
+        """The planner's ring about the free gripper's member, with the ways back to the
+        approaches it turned from (the sweep from here may not find them: IK's branch)."""
         if self._ring is None:
             here = self._at(1 - self._root)
             t0 = time.perf_counter()
             self._ring = self.planner.ring(self.arm.q.copy(), self._at(self._root), here)
+            for angle, way in self._turned.items():
+                if angle not in self._ring.route:
+                    self._ring.route[angle], self._ring.grasp[angle] = way, []
             wall = time.perf_counter() - t0
             self.plans.append(
                 PlanRecord(self.names[here.member], wall, bool(self._ring.route), "", "turns")
@@ -376,6 +407,7 @@ class SimClimber:
         self.arm.set_root(tip)
         self.arm.set_joints(q)
         self._ring = None
+        self._turned = {}
         self._planned = None
         self._log_hold()
 
@@ -415,6 +447,8 @@ class SimClimber:
         def closed() -> None:
             self._holding[end] = True
             self._by_rule[end] = secure_grasp(obs, self.world.gripper.pad_names)[0]
+            secure, grasps = self._tally.get(here, (0, 0))
+            self._tally[here] = (secure + int(self._by_rule[end]), grasps + 1)
             if not self._by_rule[end]:
                 self.planner.insecure.add(here)  # not chosen again: another hold may be
             self._secure[end] = self._by_rule[end] and not self._load_test
@@ -515,11 +549,17 @@ class SimClimber:
         if isinstance(plan, PlanFailure):
             return TimedRequest(self.clock, now, error=str(plan))
         path = plan.path
+        start = self.arm.q.copy()
 
         def turned() -> None:
             self.arm.set_joints(path[-1])
             self.at[end] = Placement(here.member, here.t, plan.angle_deg)
             self._ring = None
+            back = [*path[-2::-1], start]  # the turn made, undone
+            ways = {a: [*back, *way] for a, way in self._turned.items()}
+            ways[here.angle_deg] = back
+            ways.pop(plan.angle_deg, None)
+            self._turned = ways
 
         # A cancelled rotation is taken as not made: the arm returns to its start pose.
         return TimedRequest(self.clock, now + self.arm.motion_s(self.arm.q, *path), on_done=turned)

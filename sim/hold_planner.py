@@ -119,6 +119,7 @@ class FailureKind(enum.Enum):
     NO_APPROACH = "no straight approach to a clear backed-off pose"
     NO_PATH = "no collision-free path"
     NO_TURN = "the arm cannot make that turn about the member"
+    NO_ONWARD = "no hold there leaves the next member within reach"
 
 
 @dataclass(frozen=True)

@@ -36,11 +36,14 @@ class Climber(Protocol):
         t: float,
         tolerance: float = 0.25,
         then: tuple[str, float] | None = None,
+        onward: bool = False,
     ) -> Request:
         """Move the open free gripper to a hold on ``member`` within ``tolerance`` (a
         fraction of its length) of ``t`` along it, at an approach the arm reaches without
         touching the truss and from which the next step can start (to ``then``, member and
-        t, when the route's next member is known)."""
+        t, when the route's next member is known). A hold from which ``then`` is out of
+        reach is taken only when there is no other; with ``onward`` the move fails instead
+        (the robot may shift its own hold first, and then try again)."""
         ...
 
     def shift_hold(self, toward: str, t: float) -> Request:
@@ -63,9 +66,9 @@ class Climber(Protocol):
 
     def hold_turns(self) -> list[float]:
         """The reachable rotations (``reachable_shifts``), best first for another try at a
-        secure grasp: by the robot's own measure of how often a grasp at that approach is
-        secure for the member's profile (an approach whose grasp was not secure on this climb
-        last), then the smaller turn."""
+        secure grasp: by how often a grasp at that approach is secure, the robot's own
+        measure for the member's profile updated with the grasps made at that very hold on
+        this climb, then the smaller turn."""
         ...
 
     def planned_turn(self) -> float | None:

@@ -17,7 +17,7 @@ from trusstouch.sim.holding import RobotMass, hang_load
 from trusstouch.sim.sim_gripper import SimClock
 from trusstouch.sim.tower_gen import generate_tower
 from trusstouch.sim.truss import Tower, TrussWorld, load_tower
-from trusstouch.skills.catalogue import Catalogue
+from trusstouch.skills.catalogue import Catalogue, wrap_aoa
 from trusstouch.skills.climbing_safety import secure_grasp
 from trusstouch.skills.gripper_interface import RequestState, TimedRequest
 
@@ -123,6 +123,30 @@ def test_a_tight_tolerance_near_a_node_fails_with_a_typed_reason(
     assert c.state.holding == (True, False)  # a failed plan moves nothing
 
 
+def test_a_move_that_must_go_onward_takes_no_hold_that_leaves_the_next_member_out_of_reach(
+    climber: tuple[SimClimber, SimClock],
+) -> None:
+    c, clock = climber
+    far = ("h2.2", 0.5)  # the top horizontal across the tower: beyond reach from h1.0
+    refused = _finish(c.move_free("h1.0", 0.2, then=far, onward=True), clock)
+    assert refused.state is RequestState.FAILED
+    assert FailureKind.NO_ONWARD.value in str(refused.error)
+    assert "(h2.2 next)" in str(refused.error)
+    assert c.at[1 - c.root] is None  # nothing moved
+    assert c.plans[-1].ok  # there was a hold, only not one to go on from
+    planned = len(c.plans)
+    taken = _finish(c.move_free("h1.0", 0.2, then=far), clock)
+    assert taken.state is RequestState.DONE, taken.error
+    assert len(c.plans) == planned  # the hold found a moment ago, not planned again
+    at = c.at[1 - c.root]
+    assert at is not None
+    assert at.member == c.names.index("h1.0")
+    # Nearby, a hold leaves the next member in reach: onward or not, the same move.
+    assert _finish(c.gripper(1 - c.root).grasp(), clock).state is RequestState.DONE
+    near = _finish(c.move_free("h1.0", 0.2, then=("d0.0a", 0.5), onward=True), clock)
+    assert "still holds" in str(near.error)  # the free gripper must be open first
+
+
 def test_reachable_turns_are_real(climber: tuple[SimClimber, SimClock]) -> None:
     c, clock = climber
     assert c.reachable_shifts() == []  # parked: not at a member
@@ -151,9 +175,46 @@ def test_reachable_turns_are_real(climber: tuple[SimClimber, SimClock]) -> None:
         assert root is not None
         assert c.arm.collision(c.arm.q, c.planner.allowed(root, after.member)) is None
         shifts = c.reachable_shifts()
+        assert float(wrap_aoa(-shift)) in shifts  # the way back is always open
+    assert _finish(free.rotate(float(wrap_aoa(-shift))), clock).state is RequestState.DONE
+    assert c.at[1 - c.root] == before
     blocked = _finish(free.rotate(45.0), clock)  # off the AoA grid: never reachable
     assert blocked.state is RequestState.FAILED
     assert "cannot make that turn" in str(blocked.error)
+
+
+def test_the_turns_to_hold_weigh_the_grasps_made_at_each_hold(
+    climber: tuple[SimClimber, SimClock],
+) -> None:
+    c, clock = climber
+    _finish(c.move_free("h1.0", 0.2), clock)
+    free = c.gripper(1 - c.root)
+    here = c.at[1 - c.root]
+    assert here is not None
+    tm = c.tower.members[here.member]
+
+    def rate(angle: float) -> float:
+        return c.planner.rates.rate(tm.member, tm.section_aoa(angle))
+
+    grasp = _finish(free.grasp(), clock)
+    assert grasp.observation is not None
+    secure = secure_grasp(grasp.observation, c.world.gripper.pad_names)[0]
+    assert _finish(free.release(), clock).state is RequestState.DONE
+    shift = c.hold_turns()[0]
+    assert _finish(free.rotate(shift), clock).state is RequestState.DONE
+    turns = c.hold_turns()
+    back = turns.index(float(wrap_aoa(-shift)))  # to the approach grasped at
+    others = {s: rate(float(wrap_aoa(here.angle_deg + shift + s))) for s in turns}
+    # A secure grasp there ranks it above every untried approach as often secure; an
+    # insecure one below every untried approach at least as often secure.
+    was = rate(here.angle_deg)
+    for k, s in enumerate(turns):
+        if k == back:
+            continue
+        if secure and others[s] <= was < 1.0:
+            assert back < k, (turns, others)
+        if not secure and others[s] >= was:
+            assert k < back, (turns, others)
 
 
 def test_the_holding_gripper_opens_only_when_the_other_is_secure(

@@ -81,6 +81,10 @@ def test_the_climber_node_refuses_what_it_must(node: ClimberProcess) -> None:
         assert _wait(unknown) is RequestState.FAILED
         assert "bad_value" in str(unknown.error)
         assert "h9.9" in str(unknown.error)
+        # No hold on h1.0 leaves the top horizontal across the tower in reach.
+        onward = climber.move_free("h1.0", 0.2, then=("h2.2", 0.5), onward=True)
+        assert _wait(onward, 60.0) is RequestState.FAILED
+        assert "no hold there leaves the next member within reach" in str(onward.error)
         moved = climber.move_free("h1.0", 0.2)
         assert _wait(moved, 60.0) is RequestState.DONE
         assert climber.reachable_shifts()

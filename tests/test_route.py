@@ -193,16 +193,26 @@ def test_a_sequence_of_climbs_looks_ahead_to_the_next_member() -> None:
     assert members[0] == "h1.0"
     expected = [(members[k + 1], firsts[k + 1].at) for k in range(len(firsts) - 1)]
     assert [m.then for m in firsts] == [*expected, None]
+    # Each to a hold that leaves the next member in reach, before the hold is shifted; to
+    # any hold only after that.
+    assert [m.onward for m in firsts] == [True] * len(expected) + [False]
+    anyhold = [m for m in moves if m.name == "Move the free gripper, the next member out of reach"]
+    assert len(anyhold) == len(expected)
+    assert not any(m.onward for m in anyhold)
 
 
 def test_the_climber_protocol_checks_shift_route_and_look_ahead() -> None:
     body = parse_climber_request("move", b'{"member": "h1.0", "t": 0.2, "then": ["d0.0a", 0.8]}')
     assert body["then"] == ["d0.0a", 0.8]
+    assert "onward" not in body
+    onward = b'{"member": "h1.0", "t": 0.2, "then": ["d0.0a", 0.8], "onward": true}'
+    assert parse_climber_request("move", onward)["onward"] is True
     assert parse_climber_request("shift", b'{"member": "h1.0", "t": 0.2}')["member"] == "h1.0"
     assert parse_climber_request("route", b'{"goal": "h2.0", "avoid": [["leg0", "h1.0"]]}')
     for op, payload in [
         ("move", b'{"member": "h1.0", "t": 0.2, "then": ["d0.0a", 2]}'),
         ("move", b'{"member": "h1.0", "t": 0.2, "tolerance": 0.9}'),
+        ("move", b'{"member": "h1.0", "t": 0.2, "onward": "yes"}'),
         ("route", b'{"goal": "h2.0", "avoid": ["leg0"]}'),
         ("route", b"{}"),
         ("shift", b'{"member": 3, "t": 0.2}'),
