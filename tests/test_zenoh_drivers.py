@@ -389,7 +389,8 @@ def test_every_problem_of_a_request_is_refused_on_one_line() -> None:
     assert str(refused.value) == (
         "move request: member: required; "
         "move request: t: must be less than or equal to 1, got 2; "
-        "move request: speed: unknown key; expected one of ['member', 'onward', 't', 'then', 'tolerance']"
+        "move request: speed: unknown key; "
+        "expected one of ['member', 'onward', 't', 'then', 'tolerance']"
     )
 
 
