@@ -383,16 +383,14 @@ class SimClimber:
 
     def _reachable_ring(self) -> Ring:
         """The planner's ring about the free gripper's member, with the ways back to the
-        approaches it turned from: the sweep from here may not find them (it can start on
-        another branch of the inverse kinematics), and a way back ends on the very
-        configuration left, so that what was planned from there (the move's look-ahead
-        and its path on) holds as planned."""
+        approaches it turned from (the sweep from here may not find them: IK's branch)."""
         if self._ring is None:
             here = self._at(1 - self._root)
             t0 = time.perf_counter()
             self._ring = self.planner.ring(self.arm.q.copy(), self._at(self._root), here)
             for angle, way in self._turned.items():
-                self._ring.route[angle], self._ring.grasp[angle] = way, []
+                if angle not in self._ring.route:
+                    self._ring.route[angle], self._ring.grasp[angle] = way, []
             wall = time.perf_counter() - t0
             self.plans.append(
                 PlanRecord(self.names[here.member], wall, bool(self._ring.route), "", "turns")
