@@ -50,10 +50,10 @@ log = logging.getLogger(__name__)
 LOAD_STAGE_S = 1.0
 """The arm shifts each stage of a load test onto the new grasp over this long."""
 SLIP_FRICTION = 0.1
+"""The ``slip`` fault under a load test: the member keeps a tenth of its friction."""
 PRIOR_GRASPS = 2.0
 """How many grasps' evidence the secure-grasp rate of an approach (measured for its
 profile) counts as against the grasps made at that very hold (see ``hold_turns``)."""
-"""The ``slip`` fault under a load test: the member keeps a tenth of its friction."""
 
 
 @dataclass(frozen=True)
