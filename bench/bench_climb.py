@@ -77,7 +77,8 @@ def main() -> None:
             f"{full * 1e3:.3f} ms ({full / broad:.1f}x)"
         )
         target = climber.planner.pose(Placement(4, 0.3, 90.0))
-        ik = timed(lambda: arm.solutions(target, arm.q, allowed), 20)
+        it = iter(poses)  # a start of its own each time: no answer from memory
+        ik = timed(lambda: arm.solutions(target, next(it), allowed), 20)
         print(f"inverse kinematics, 8 seeded starts with collision checks: {ik * 1e3:.1f} ms")
         climber.close()
     model = train_model(set3_dataset(args.dataset), seed=0, n_jobs=1)

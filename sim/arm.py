@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import contextlib
 import itertools
-from collections.abc import Iterator
+import math
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,6 +24,7 @@ from numpy.typing import NDArray
 from trusstouch.sim.truss import TrussWorld, quaternion
 
 Vec = NDArray[np.float64]
+Point = Sequence[float]
 
 
 @dataclass(frozen=True)
@@ -61,6 +63,7 @@ TIP = N_JOINTS  # link index of the tip gripper (fixed to the last roll link)
 LINKS = tuple(range(-1, TIP + 1))
 """The robot's parts for Bullet: the root gripper (the base, -1), the arm links, the tip."""
 _JOINTS = list(range(N_JOINTS))
+_CHAIN = list(range(TIP + 1))
 POS_TOL_M = 0.002
 ANGLE_TOL_RAD = np.deg2rad(1.5)
 CONVERGED_M, CONVERGED_RAD = 0.0003, np.deg2rad(0.3)
@@ -68,6 +71,9 @@ CONVERGED_M, CONVERGED_RAD = 0.0003, np.deg2rad(0.3)
 PATH_STEP_RAD = np.deg2rad(4.0)
 LINE_STARTS = 4
 """A straight line's step that leaves the arm's branch tries this many other starts."""
+REMEMBERED = 20_000
+"""Answers (inverse kinematics, straight lines) remembered before the memory starts again
+(about 20 MB)."""
 CLEARANCE_M = 0.005
 SELF_PAIRS = tuple((i, j) for i in range(8) for j in range(i + 3, 8))
 """Capsules (root gripper, six links, tip gripper) that can fold onto each other: those
@@ -120,11 +126,20 @@ class Arm:
         self.body, self.probe = self._build()
         self.q = np.zeros(N_JOINTS)
         self.root = Pose(np.zeros(3), np.eye(3))
-        grippers = [c[3] for c in GRIPPER_CAPSULES]
-        self._radii = np.asarray(
-            [*grippers, *[self.geometry.link_half_m] * (N_JOINTS - 1), *grippers]
-        )
         """Where the root gripper holds (its palm frame)."""
+        self._root_ends = self._read_root_ends()
+        grippers = [c[3] for c in GRIPPER_CAPSULES]
+        radii = np.asarray([*grippers, *[self.geometry.link_half_m] * (N_JOINTS - 1), *grippers])
+        gripper_half = [abs(y1 - y0) / 2 for _, y0, y1, _ in GRIPPER_CAPSULES]
+        link_half = [length / 2 for length in self.geometry.offsets_m[1:N_JOINTS]]
+        half = np.asarray([*gripper_half, *link_half, *gripper_half])
+        self._pair_radii = radii[_PAIR_A] + radii[_PAIR_B]
+        self._pair_reach2 = (self._pair_radii + half[_PAIR_A] + half[_PAIR_B] + 1e-6) ** 2
+        """Per capsule pair, the squared distance between their midpoints from which they
+        cannot touch (radii and half lengths, with a margin for rounding): most pairs in a
+        pose are settled by this alone."""
+        self._memory: dict[tuple[object, ...], list[Vec]] = {}
+        """Inverse kinematics and straight lines answered, by the whole question."""
 
     def _build(self) -> tuple[int, int]:
         g, cl = self.geometry, self.client
@@ -185,6 +200,14 @@ class Arm:
             quaternion(pose.rotation),
             physicsClientId=self.client,
         )
+        self._root_ends = self._read_root_ends()
+
+    def _read_root_ends(self) -> Vec:
+        """The root gripper's capsule ends as Bullet places the base (fixed until the arm
+        is rooted again)."""
+        pos, orn = pb.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
+        rot = np.asarray(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
+        return np.asarray(np.asarray(pos) + _GRIPPER_ENDS @ rot.T)
 
     @contextlib.contextmanager
     def kept(self) -> Iterator[None]:
@@ -199,7 +222,7 @@ class Arm:
         pb.resetJointStatesMultiDof(
             self.body,
             _JOINTS,
-            targetValues=[[float(v)] for v in q],
+            targetValues=np.reshape(q, (N_JOINTS, 1)).tolist(),
             physicsClientId=self.client,
         )
         self.q = np.asarray(q, dtype=np.float64).copy()
@@ -233,7 +256,40 @@ class Arm:
     ) -> list[Vec]:
         """Joint angles putting the tip gripper at ``target`` from ``starts`` seeded starts
         (the first from ``near``), nearest ``near`` first; with ``allowed``, only those free of
-        collisions but the allowed ones. Empty when the arm cannot reach ``target``."""
+        collisions but the allowed ones. Empty when the arm cannot reach ``target``.
+        (Remembered.)"""
+        key = (
+            "ik",
+            self._asked(target.position, target.rotation, near),
+            None if allowed is None else frozenset(allowed),
+            starts,
+            seed,
+        )
+        return self._remembered(
+            key, lambda: self._kept_solutions(target, near, allowed, starts, seed)
+        )
+
+    def _asked(self, *parts: Vec) -> bytes:
+        """A query's arrays, with the arm's root, as a key for :meth:`_remembered`."""
+        return b"".join(a.tobytes() for a in (self.root.position, self.root.rotation, *parts))
+
+    def _remembered(self, key: tuple[object, ...], compute: Callable[[], list[Vec]]) -> list[Vec]:
+        """The joint waypoints ``compute`` gives, from memory when the same question was
+        asked before (a planner weighs the same holds from the same start more than once)."""
+        if key not in self._memory:
+            if len(self._memory) >= REMEMBERED:
+                self._memory.clear()
+            self._memory[key] = compute()
+        return [q.copy() for q in self._memory[key]]
+
+    def _kept_solutions(
+        self,
+        target: Pose,
+        near: Vec,
+        allowed: set[tuple[int, int]] | None,
+        starts: int,
+        seed: int,
+    ) -> list[Vec]:
         with self.kept():
             return self._solutions(target, near, allowed, starts, seed)
 
@@ -293,7 +349,19 @@ class Arm:
     ) -> list[Vec]:
         """Joint waypoints moving the tip in a straight line from ``start`` (where it is at
         ``q0``) towards ``end`` with the same orientation, staying on the arm's branch; they
-        stop short where the line leaves the workspace or touches anything not ``allowed``."""
+        stop short where the line leaves the workspace or touches anything not ``allowed``.
+        (Remembered.)"""
+        key = (
+            "line",
+            self._asked(q0, start.position, end.position, end.rotation),
+            frozenset(allowed),
+            step_m,
+        )
+        return self._remembered(key, lambda: self._line(q0, start, end, allowed, step_m))
+
+    def _line(
+        self, q0: Vec, start: Pose, end: Pose, allowed: set[tuple[int, int]], step_m: float
+    ) -> list[Vec]:
         n = max(1, int(np.ceil(np.linalg.norm(end.position - start.position) / step_m)))
         path, q = [], q0
         for k in range(1, n + 1):
@@ -358,9 +426,8 @@ class Arm:
         other, link by link and members in order: only those are measured. (The members'
         boxes are fixed; the links' are Bullet's, for the pose they were last set to.)"""
         cl = self.client
-        boxes = [pb.getAABB(body, link, physicsClientId=cl) for link in links]
-        lo = np.asarray([b[0] for b in boxes]) - margin
-        hi = np.asarray([b[1] for b in boxes]) + margin
+        boxes = np.array([pb.getAABB(body, link, physicsClientId=cl) for link in links])
+        lo, hi = boxes[:, 0] - margin, boxes[:, 1] + margin
         t = self.truss
         near = np.all((lo[:, None] <= t.box_hi[None]) & (hi[:, None] >= t.box_lo[None]), axis=2)
         return [(links[i], int(j)) for i, j in zip(*np.nonzero(near), strict=True)]
@@ -378,33 +445,33 @@ class Arm:
                 return f"{_link_name(link)} hits {self.truss.tower.members[j].name}"
         return self._self_hit()
 
-    def _capsules(self) -> tuple[Vec, Vec]:
-        """The robot as capsules along the chain (segment ends n x 2 x 3, radii n): the root
+    def _capsules(self) -> Vec:
+        """The robot as capsules along the chain (segment ends n x 2 x 3): the root
         gripper's three, the six arm links between the joints, the tip gripper's three.
         (Bullet does not measure a body against itself, so the arm's folding is checked
         here.)"""
-        cl = self.client
-        pos, orn = pb.getBasePositionAndOrientation(self.body, physicsClientId=cl)
         states = pb.getLinkStates(
-            self.body, list(range(TIP + 1)), computeForwardKinematics=True, physicsClientId=cl
+            self.body, _CHAIN, computeForwardKinematics=True, physicsClientId=self.client
         )
         joints = np.asarray([s[4] for s in states], dtype=np.float64)
-        ends = []
-        for origin, quat in ((pos, orn), (states[TIP][4], states[TIP][5])):
-            rot = np.asarray(pb.getMatrixFromQuaternion(quat)).reshape(3, 3)
-            ends.append(np.asarray(origin) + _GRIPPER_ENDS @ rot.T)
+        rot = np.asarray(pb.getMatrixFromQuaternion(states[TIP][5])).reshape(3, 3)
+        tip = np.asarray(states[TIP][4]) + _GRIPPER_ENDS @ rot.T
         links = np.stack([joints[: N_JOINTS - 1], joints[1:N_JOINTS]], axis=1)
-        return np.concatenate([ends[0], links, ends[1]]), self._radii
+        return np.concatenate([self._root_ends, links, tip])
 
     def _self_hit(self) -> str | None:
-        ends, radii = self._capsules()
-        a, b = ends[_PAIR_A], ends[_PAIR_B]
-        gap = _segment_distances(a[:, 0], a[:, 1], b[:, 0], b[:, 1])
-        hit = np.flatnonzero(gap < radii[_PAIR_A] + radii[_PAIR_B])
-        if hit.size:
-            k = int(hit[0])
-            i, j = _CAPSULE_GROUP[_PAIR_A[k]], _CAPSULE_GROUP[_PAIR_B[k]]
-            return f"{_GROUP_NAMES[i]} hits {_GROUP_NAMES[j]}"
+        ends = self._capsules()
+        mid = ends.mean(axis=1)
+        apart = mid[_PAIR_A] - mid[_PAIR_B]
+        close = np.flatnonzero(np.einsum("ij,ij->i", apart, apart) < self._pair_reach2)
+        if not close.size:
+            return None
+        points = ends.tolist()
+        for k in close.tolist():
+            a, b = points[_PAIR_A[k]], points[_PAIR_B[k]]
+            if _segment_gap(a[0], a[1], b[0], b[1]) < self._pair_radii[k]:
+                i, j = _CAPSULE_GROUP[_PAIR_A[k]], _CAPSULE_GROUP[_PAIR_B[k]]
+                return f"{_GROUP_NAMES[i]} hits {_GROUP_NAMES[j]}"
         return None
 
     def path_collision(
@@ -438,21 +505,24 @@ def _link_name(link: int) -> str:
     return f"arm link {link}"
 
 
-def _segment_distances(p0: Vec, p1: Vec, q0: Vec, q1: Vec) -> Vec:
-    """The least distances between segments p0-p1 and q0-q1, row by row (n x 3 arrays)."""
-    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
-    a = np.einsum("ij,ij->i", d1, d1)
-    e = np.einsum("ij,ij->i", d2, d2)
-    b = np.einsum("ij,ij->i", d1, d2)
-    c = np.einsum("ij,ij->i", d1, r)
-    f = np.einsum("ij,ij->i", d2, r)
+def _segment_gap(p0: Point, p1: Point, q0: Point, q1: Point) -> float:
+    """The least distance between segments p0-p1 and q0-q1 (3-vectors; in plain floats, as
+    few pairs of a pose are near enough to need it)."""
+    (x0, y0, z0), (x1, y1, z1), (u0, v0, w0), (u1, v1, w1) = p0, p1, q0, q1
+    d1 = (x1 - x0, y1 - y0, z1 - z0)
+    d2 = (u1 - u0, v1 - v0, w1 - w0)
+    r = (x0 - u0, y0 - v0, z0 - w0)
+    a = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]
+    e = d2[0] * d2[0] + d2[1] * d2[1] + d2[2] * d2[2]
+    b = d1[0] * d2[0] + d1[1] * d2[1] + d1[2] * d2[2]
+    c = d1[0] * r[0] + d1[1] * r[1] + d1[2] * r[2]
+    f = d2[0] * r[0] + d2[1] * r[1] + d2[2] * r[2]
     denom = a * e - b * b
-    s = np.where(denom > 1e-12, np.clip((b * f - c * e) / np.maximum(denom, 1e-12), 0, 1), 0.0)
-    t = (b * s + f) / np.maximum(e, 1e-12)
-    safe_a = np.maximum(a, 1e-12)
-    s = np.where(
-        t < 0, np.clip(-c / safe_a, 0, 1), np.where(t > 1, np.clip((b - c) / safe_a, 0, 1), s)
-    )
-    t = np.clip(t, 0, 1)
-    gap = p0 + d1 * s[:, None] - (q0 + d2 * t[:, None])
-    return np.asarray(np.linalg.norm(gap, axis=1))
+    s = min(max((b * f - c * e) / denom, 0.0), 1.0) if denom > 1e-12 else 0.0
+    t = (b * s + f) / max(e, 1e-12)
+    if t < 0.0:
+        s, t = min(max(-c / max(a, 1e-12), 0.0), 1.0), 0.0
+    elif t > 1.0:
+        s, t = min(max((b - c) / max(a, 1e-12), 0.0), 1.0), 1.0
+    gap = [r[k] + d1[k] * s - d2[k] * t for k in range(3)]
+    return math.sqrt(gap[0] * gap[0] + gap[1] * gap[1] + gap[2] * gap[2])

@@ -94,6 +94,9 @@ class JointPlanner:
         self.searches: list[Search] = []
         """Every query that needed a search, in order."""
         self._solved: dict[tuple[object, ...], list[Vec]] = {}
+        self._failed: dict[tuple[object, ...], int] = {}
+        """Searches that failed, by query, seed and budget, with the checks they spent (the
+        same search fails the same way)."""
 
     def plan(
         self,
@@ -108,7 +111,8 @@ class JointPlanner:
         clear, or two straight moves through one of ``vias`` (say, poses tucking the arm in
         clear of the truss), else OMPL's search (within ``budget`` checks, default the
         planner's; none with a budget of 0), simplified; its path is checked again joint by
-        joint. A query solved before (a look-ahead's, say) is answered with the same path."""
+        joint. A query solved before (a look-ahead's, say) is answered with the same path, and
+        a search that failed is not run again."""
         t0 = time.perf_counter()
         arm = self.arm
         if arm.path_collision(q0, q1, allowed) is None:
@@ -125,6 +129,11 @@ class JointPlanner:
         budget = self.budget if budget is None else budget
         if budget <= 0:
             return MotionResult(None, 0, time.perf_counter() - t0)
+        failed = (key, seed, budget)
+        if failed in self._failed:
+            # Charged as the search was, so that what is planned after does not depend on
+            # what was remembered.
+            return MotionResult(None, self._failed[failed], time.perf_counter() - t0)
         spent = 0
         path = None
         for attempt in range(VERIFY_ATTEMPTS):
@@ -147,6 +156,8 @@ class JointPlanner:
         )
         if path is not None:
             self._solved[key] = path[1:]
+        else:
+            self._failed[failed] = spent
         return MotionResult(None if path is None else path[1:], spent, wall)
 
     def known(self, q0: Vec, q1: Vec, allowed: set[tuple[int, int]]) -> bool:

@@ -9,11 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from trusstouch.sim.arm import Arm, Pose
+from trusstouch.sim.arm import _PAIR_A, _PAIR_B, Arm, Pose, _segment_gap
 from trusstouch.sim.climber import ClimberFaults, SimClimber
 from trusstouch.sim.grasp import GraspWorld
 from trusstouch.sim.hold_planner import REVERSED_SIGNS, FailureKind, MovePlan, PlanFailure
 from trusstouch.sim.holding import RobotMass, hang_load
+from trusstouch.sim.motion import JointPlanner
 from trusstouch.sim.sim_gripper import SimClock
 from trusstouch.sim.tower_gen import generate_tower
 from trusstouch.sim.truss import Tower, TrussWorld, load_tower
@@ -74,6 +75,58 @@ def test_inverse_kinematics_and_exact_re_rooting(tower: Tower) -> None:
             arm.set_root(root)
         far = Pose(np.array([3.0, 0.0, 0.5]), np.eye(3))
         assert arm.solve(far, np.zeros(7)) is None  # beyond the arm's reach
+    finally:
+        truss.close()
+
+
+def test_the_self_collision_check_agrees_with_every_pair_measured(tower: Tower) -> None:
+    truss = TrussWorld(tower)
+    try:
+        arm = Arm(truss)
+        arm.set_root(Pose(np.array([0.3, -0.2, 0.5]), np.eye(3)))
+        rng = np.random.default_rng(1)
+        verdicts = []
+        for _ in range(300):
+            arm.set_joints(rng.uniform(-arm.limits, arm.limits))
+            ends = arm._capsules().tolist()
+            every = any(
+                _segment_gap(*ends[a], *ends[b]) < r
+                for a, b, r in zip(_PAIR_A, _PAIR_B, arm._pair_radii, strict=True)
+            )
+            verdicts.append(every)
+            assert (arm._self_hit() is not None) == every
+        assert 0 < sum(verdicts) < len(verdicts)  # both kinds of pose were checked
+    finally:
+        truss.close()
+
+
+def test_the_same_question_is_answered_from_memory(tower: Tower) -> None:
+    truss = TrussWorld(tower)
+    try:
+        arm = Arm(truss)
+        arm.set_root(Pose(np.array([5.0, 5.0, 5.0]), np.eye(3)))  # clear of the truss
+        target = arm.tip_pose(np.full(7, 0.4))
+        first = arm.solutions(target, np.zeros(7), set(), starts=3, seed=5)
+        first[0][:] = 9.0  # the caller's copy: the memory keeps its own
+        again = arm.solutions(target, np.zeros(7), set(), starts=3, seed=5)
+        assert np.abs(again[0]).max() < 9.0
+        assert [q.tobytes() for q in again] == [
+            q.tobytes() for q in arm._kept_solutions(target, np.zeros(7), set(), 3, 5)
+        ]
+        # A search that failed is charged as it was, and not run again.
+        planner = JointPlanner(arm)
+        q0 = np.zeros(7)
+        rng = np.random.default_rng(0)
+        poses = (rng.uniform(-arm.limits, arm.limits) for _ in range(1000))
+        q1 = next(q for q in poses if arm.collision(q, set()) is not None)  # folded onto itself
+        assert arm.collision(q0, set()) is None
+        failed = planner.plan(q0, q1, set(), seed=2, budget=200)
+        assert failed.path is None
+        assert failed.checks > 0
+        repeat = planner.plan(q0, q1, set(), seed=2, budget=200)
+        assert repeat.path is None
+        assert repeat.checks == failed.checks
+        assert len(planner.searches) == 1
     finally:
         truss.close()
 
