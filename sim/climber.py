@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from trusstouch.sim.arm import Arm, ArmGeometry, Vec
+from trusstouch.sim.arm import Arm, ArmGeometry
 from trusstouch.sim.grasp import GraspWorld
 from trusstouch.sim.hold_planner import (
     DEFAULT_TOLERANCE,
@@ -169,9 +169,6 @@ class SimClimber:
         self._ring: Ring | None = None
         self._last_plan: tuple[tuple[Any, ...], MovePlan | PlanFailure] | None = None
         """The last step planned, with what it was asked (see :meth:`plan_move`)."""
-        self._turned: dict[float, list[Vec]] = {}
-        """The free gripper's ways back to the approaches it turned from at its hold: the
-        turns it made, undone (always clear, and always a hold it may take)."""
         self._tally: dict[Placement, tuple[int, int]] = {}
         """Per hold: its grasps on this climb that were secure by the rule, and all of them."""
         self._planned: tuple[Placement, tuple[int, float] | None] | None = None
@@ -263,7 +260,6 @@ class SimClimber:
             self.at[free] = plan.placement
             self._planned = (plan.placement, then if plan.ahead else None)
             self._ring = None
-            self._turned = {}
 
         now = self.clock()
         return TimedRequest(self.clock, now + self.arm.motion_s(self.arm.q, *path), on_done=arrived)
@@ -382,15 +378,12 @@ class SimClimber:
         return plan
 
     def _reachable_ring(self) -> Ring:
-        """The planner's ring about the free gripper's member, with the ways back to the
-        approaches it turned from (the sweep from here may not find them: IK's branch)."""
+        """The planner's ring about the free gripper's member: swept on arrival, and carried
+        through the turns made there (see :meth:`HoldPlanner.ring_after`)."""
         if self._ring is None:
             here = self._at(1 - self._root)
             t0 = time.perf_counter()
             self._ring = self.planner.ring(self.arm.q.copy(), self._at(self._root), here)
-            for angle, way in self._turned.items():
-                if angle not in self._ring.route:
-                    self._ring.route[angle], self._ring.grasp[angle] = way, []
             wall = time.perf_counter() - t0
             self.plans.append(
                 PlanRecord(self.names[here.member], wall, bool(self._ring.route), "", "turns")
@@ -407,7 +400,6 @@ class SimClimber:
         self.arm.set_root(tip)
         self.arm.set_joints(q)
         self._ring = None
-        self._turned = {}
         self._planned = None
         self._log_hold()
 
@@ -545,7 +537,8 @@ class SimClimber:
         if shift_deg == 0.0:
             return TimedRequest(self.clock, now)  # grasp again where it is
         here = self._at(end)
-        plan = self.planner.turn(self._reachable_ring(), here, shift_deg)
+        ring = self._reachable_ring()
+        plan = self.planner.turn(ring, here, shift_deg)
         if isinstance(plan, PlanFailure):
             return TimedRequest(self.clock, now, error=str(plan))
         path = plan.path
@@ -554,12 +547,7 @@ class SimClimber:
         def turned() -> None:
             self.arm.set_joints(path[-1])
             self.at[end] = Placement(here.member, here.t, plan.angle_deg)
-            self._ring = None
-            back = [*path[-2::-1], start]  # the turn made, undone
-            ways = {a: [*back, *way] for a, way in self._turned.items()}
-            ways[here.angle_deg] = back
-            ways.pop(plan.angle_deg, None)
-            self._turned = ways
+            self._ring = self.planner.ring_after(ring, here, plan, start)
 
         # A cancelled rotation is taken as not made: the arm returns to its start pose.
         return TimedRequest(self.clock, now + self.arm.motion_s(self.arm.q, *path), on_done=turned)

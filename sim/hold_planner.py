@@ -210,6 +210,7 @@ class HoldPlanner:
         self._frames: dict[tuple[int, float], tuple[Vec, Vec]] = {}
         """(member, frame angle) -> the palm's rotation and its offset from the member's
         axis (m)."""
+        self._fits: dict[Placement, bool] = {}
         self._tucked_at: dict[tuple[Placement, bytes], list[Vec]] = {}
         self._ahead: dict[tuple[Placement, Placement, bytes], bool] = {}
         self._failed_from: dict[tuple[Placement, bytes], int] = {}
@@ -342,32 +343,22 @@ class HoldPlanner:
         }
         return sorted(ts, key=lambda x: (abs(x - t), x))
 
-    def _candidates(
-        self,
-        start: Vec,
-        root: Placement,
-        index: int,
-        t: float,
-        tolerance: float,
-        attempt: int,
-        starts: int = IK_STARTS,
-        wanted: int | None = None,
-    ) -> tuple[int, list[_Candidate]]:
-        """Holds on member ``index`` near ``t`` the arm reaches from ``start`` (every IK
-        branch of the ``IK_CANDIDATES`` best (t, approach) pairs, or until ``wanted`` are
-        found), best first, and how many pairs passed the cheap tests."""
-        near = self.allowed(root, index)
+    def _ranked(
+        self, root: Placement, index: int, t: float, tolerance: float
+    ) -> list[tuple[float, float, float]]:
+        """The (score, t, approach) pairs on member ``index`` within ``tolerance`` of ``t``
+        that pass the cheap tests (within the arm's span, the open gripper fits), best
+        first: by nearness to ``t``, the approach's secure-grasp rate, facing the robot."""
         root_pose = self.pose(root)
         member = self.tower.members[index]
         ranked: list[tuple[float, float, float]] = []
         for tt in self._holds(index, t, tolerance):
             for angle in aoa_grid(STEP_DEG):
-                if Placement(index, tt, float(angle)) in self.insecure:
+                hold = Placement(index, tt, float(angle))
+                if hold in self.insecure:
                     continue
-                target = self.pose(Placement(index, tt, float(angle)))
-                if not self._within_reach(root_pose, target) or not self._gripper_fits(
-                    target, index
-                ):
+                target = self.pose(hold)
+                if not self._within_reach(root_pose, target) or not self._gripper_fits(hold):
                     continue
                 # The arm comes from the holding gripper: approaches facing it come first.
                 to_root = root_pose.position - target.position
@@ -376,6 +367,21 @@ class HoldPlanner:
                 score = abs(tt - t) / max(tolerance, 1e-6) + 2.0 * (1.0 - secure) - 0.5 * facing
                 ranked.append((score, tt, float(angle)))
         ranked.sort()
+        return ranked
+
+    def _candidates(
+        self,
+        start: Vec,
+        root: Placement,
+        index: int,
+        ranked: list[tuple[float, float, float]],
+        attempt: int,
+        starts: int = IK_STARTS,
+        wanted: int | None = None,
+    ) -> list[_Candidate]:
+        """Holds on member ``index`` the arm reaches from ``start``: every IK branch of the
+        ``IK_CANDIDATES`` best ``ranked`` pairs (or until ``wanted`` are found), best first."""
+        near = self.allowed(root, index)
         candidates: list[_Candidate] = []
         for pre, tt, angle in ranked[:IK_CANDIDATES]:
             if wanted is not None and len(candidates) >= wanted:
@@ -390,7 +396,7 @@ class HoldPlanner:
                 score += LOAD_WEIGHT * min(use, 2.0)
                 candidates.append(_Candidate(tt, angle, q, score, use))
         candidates.sort(key=lambda c: (c.score, c.t, c.angle))
-        return len(ranked), candidates
+        return candidates
 
     def _load_use(self, q: Vec, index: int, angle: float) -> float:
         """The fraction of its grasp's capacity the hold at ``q`` on member ``index`` takes
@@ -416,24 +422,60 @@ class HoldPlanner:
         then: tuple[int, float] | None,
     ) -> MovePlan | PlanFailure:
         name = self.name(index)
+        ranked = self._ranked(root, index, t, tolerance)
+        if not ranked:
+            return PlanFailure(FailureKind.NO_REACH, name, step, "every approach touches the truss")
+        # The hold a look-ahead vouched for from this very start is weighed before any other
+        # is searched for (the inverse kinematics below, seeded by the attempt, need not
+        # even find it again); it is the plan when it still leads on.
+        promised = self._promise(root, index, start)
+        if promised is not None and abs(promised.t - t) > tolerance + 1e-9:
+            promised = None
+        vouched: MovePlan | PlanFailure | None = None
+        if promised is not None and promised.load_use <= 1.0:
+            vouched = self._weigh(
+                start, root, index, [promised], len(ranked), attempt, step, then, promised
+            )
+            if isinstance(vouched, MovePlan) and vouched.ahead:
+                return vouched
+        candidates = self._candidates(start, root, index, ranked, attempt, wanted=IK_WANTED)
+        if not candidates:
+            candidates = self._candidates(
+                start, root, index, ranked, attempt, IK_DEEP_STARTS, IK_WANTED
+            )
+        if vouched is not None:
+            promised = None  # weighed already
+        elif promised is not None:
+            candidates = [promised, *candidates]
+        if not candidates:
+            return vouched or PlanFailure(FailureKind.NO_REACH, name, step)
+        floor = 1 if isinstance(vouched, MovePlan) else 0
+        plan = self._weigh(
+            start, root, index, candidates, len(ranked), attempt, step, then, promised, floor
+        )
+        if isinstance(vouched, MovePlan) and not (isinstance(plan, MovePlan) and plan.ahead):
+            return vouched
+        return plan
+
+    def _weigh(
+        self,
+        start: Vec,
+        root: Placement,
+        index: int,
+        candidates: list[_Candidate],
+        considered: int,
+        attempt: int,
+        step: str,
+        then: tuple[int, float] | None,
+        promised: _Candidate | None = None,
+        floor: int = 0,
+    ) -> MovePlan | PlanFailure:
+        """The first of ``candidates`` (best first; ``promised`` before any) with a straight
+        approach, a look-ahead grade above ``floor`` (see below) and a joint path from
+        ``start``."""
+        name = self.name(index)
         arm = self.arm
         near = self.allowed(root, index)
-        considered, candidates = self._candidates(
-            start, root, index, t, tolerance, attempt, wanted=IK_WANTED
-        )
-        if considered and not candidates:
-            _, candidates = self._candidates(
-                start, root, index, t, tolerance, attempt, IK_DEEP_STARTS, IK_WANTED
-            )
-        # The hold a look-ahead vouched for from this very start (the inverse kinematics
-        # above, seeded by the attempt, need not find it again).
-        promised = self._promise(root, index, start)
-        if promised is not None and abs(promised.t - t) <= tolerance + 1e-9:
-            candidates = [promised, *candidates]
-        if not considered:
-            return PlanFailure(FailureKind.NO_REACH, name, step, "every approach touches the truss")
-        if not candidates:
-            return PlanFailure(FailureKind.NO_REACH, name, step)
         viable: list[tuple[_Candidate, Placement, list[Vec]]] = []
         for c in candidates:
             if len(viable) >= PLANNED:
@@ -468,7 +510,7 @@ class HoldPlanner:
         # along the member); a hold the gripper left behind cannot back off from (0) is
         # never taken.
         fallback: tuple[int, MovePlan] | None = None
-        looked = 0
+        looked = int(floor > 0)
         here = (root, start.tobytes())
         boxed = self._failed_from.get(here, 0) >= BOXED_IN
         for c, p, approach in ordered:
@@ -484,7 +526,7 @@ class HoldPlanner:
                     continue
             grade = self._lookahead(c.q, p, root, then, looked < LOOKAHEADS)
             looked += int(grade > 0 and then is not None)
-            if grade == 0 or (fallback is not None and grade <= fallback[0]):
+            if grade <= floor or (fallback is not None and grade <= fallback[0]):
                 continue  # a hold the other gripper cannot leave is a dead end: never
             if transfer is None:
                 self._searches_left -= 1
@@ -526,12 +568,15 @@ class HoldPlanner:
         folded = 2 * g.long_m * np.sin(np.deg2rad(180.0 - g.limits_deg[3]) / 2)
         return bool(folded <= span <= 2 * g.long_m)
 
-    def _gripper_fits(self, target: Pose, index: int) -> bool:
+    def _gripper_fits(self, hold: Placement) -> bool:
         """The open gripper alone, at the grasp and the backed-off pose, touches only its
-        member (a cheap test before any inverse kinematics)."""
-        return self.arm.gripper_clear(target, {index}) and self.arm.gripper_clear(
-            target.backed_off(RETRACT_M), set()
-        )
+        member (a cheap test before any inverse kinematics, and the same on every step)."""
+        if hold not in self._fits:
+            target = self.pose(hold)
+            self._fits[hold] = self.arm.gripper_clear(
+                target, {hold.member}
+            ) and self.arm.gripper_clear(target.backed_off(RETRACT_M), set())
+        return self._fits[hold]
 
     def _clearance(self, q: Vec, allowed: set[tuple[int, int]]) -> float:
         return self.arm.clearance(q, allowed, CLEARANCE_M)
@@ -656,8 +701,9 @@ class HoldPlanner:
     def _reaches(self, start: Vec, root: Placement, index: int, t: float) -> bool:
         """A quick look at the next step: a hold on member ``index`` near ``t`` with a
         straight approach, and a joint path there (a straight move or a short search)."""
-        _, candidates = self._candidates(
-            start, root, index, t, DEFAULT_TOLERANCE, 0, starts=3, wanted=LOOKAHEAD_HOLDS
+        ranked = self._ranked(root, index, t, DEFAULT_TOLERANCE)
+        candidates = self._candidates(
+            start, root, index, ranked, 0, starts=3, wanted=LOOKAHEAD_HOLDS
         )
         near, free_set = self.allowed(root, index), self.allowed(root, None)
         tried = 0
@@ -717,6 +763,32 @@ class HoldPlanner:
                         continue  # a hold here would leave the other gripper stuck
                     ring.route[angle], ring.grasp[angle] = route, closing
         return ring
+
+    @staticmethod
+    def ring_after(ring: Ring, here: Placement, turn: TurnPlan, start: Vec) -> Ring:
+        """The ring about the same hold once the free gripper has made ``turn`` from
+        ``start`` (its configuration at ``here``), without a new sweep: the approach it
+        turned from by the turn undone, every other one of ``ring`` back along the turn to
+        where their ways part (each motion was checked as the ring was swept). A new sweep
+        from the new approach could start on another IK branch and miss the way back."""
+        path = turn.path
+        back = [*path[-2::-1], start]
+        after = Ring({here.angle_deg: back}, {here.angle_deg: []})
+        taken = ring.route[turn.angle_deg]
+        for angle, route in ring.route.items():
+            if angle == turn.angle_deg:
+                continue
+            shared = 0
+            for a, b in zip(taken, route, strict=False):
+                if a is not b:
+                    break
+                shared += 1
+            if shared and ring.grasp[angle]:
+                after.route[angle] = [*path[len(path) - 2 : shared - 1 : -1], *route[shared - 1 :]]
+            else:
+                after.route[angle] = [*back, *route]
+            after.grasp[angle] = ring.grasp[angle]
+        return after
 
     def turn(self, ring: Ring, here: Placement, shift_deg: float) -> TurnPlan | PlanFailure:
         target = float(wrap_aoa(here.angle_deg + shift_deg))

@@ -4,6 +4,7 @@ injected faults, on the two-panel test tower."""
 from __future__ import annotations
 
 from collections.abc import Iterator
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +13,13 @@ import pytest
 from trusstouch.sim.arm import _PAIR_A, _PAIR_B, Arm, Pose, _segment_gap
 from trusstouch.sim.climber import ClimberFaults, SimClimber
 from trusstouch.sim.grasp import GraspWorld
-from trusstouch.sim.hold_planner import REVERSED_SIGNS, FailureKind, MovePlan, PlanFailure
+from trusstouch.sim.hold_planner import (
+    REVERSED_SIGNS,
+    FailureKind,
+    MovePlan,
+    Placement,
+    PlanFailure,
+)
 from trusstouch.sim.holding import RobotMass, hang_load
 from trusstouch.sim.motion import JointPlanner
 from trusstouch.sim.sim_gripper import SimClock
@@ -226,9 +233,18 @@ def test_reachable_turns_are_real(climber: tuple[SimClimber, SimClock]) -> None:
         assert after.angle_deg == pytest.approx((before.angle_deg + shift + 180) % 360 - 180)
         root = c.at[c.root]
         assert root is not None
-        assert c.arm.collision(c.arm.q, c.planner.allowed(root, after.member)) is None
+        near = c.planner.allowed(root, after.member)
+        assert c.arm.collision(c.arm.q, near) is None
         shifts = c.reachable_shifts()
         assert float(wrap_aoa(-shift)) in shifts  # the way back is always open
+        # The ring carried through the turn: every way from here is clear and ends at its hold.
+        ring = c._reachable_ring()
+        for angle, route in ring.route.items():
+            way = [c.arm.q, *route, *ring.grasp[angle]]
+            assert all(c.arm.path_collision(a, b, near) is None for a, b in pairwise(way))
+            goal = c.planner.pose(Placement(after.member, after.t, angle)).position
+            with c.arm.kept():
+                assert np.linalg.norm(c.arm.tip_pose(way[-1]).position - goal) < 0.003
     assert _finish(free.rotate(float(wrap_aoa(-shift))), clock).state is RequestState.DONE
     assert c.at[1 - c.root] == before
     blocked = _finish(free.rotate(45.0), clock)  # off the AoA grid: never reachable
