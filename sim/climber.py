@@ -167,9 +167,6 @@ class SimClimber:
         self.denied = 0
         self.plans: list[PlanRecord] = []
         self._ring: Ring | None = None
-        self._swept_here = False
-        """Whether the ring was swept from the approach the free gripper is at (not only
-        carried through its turns from another)."""
         self._last_plan: tuple[tuple[Any, ...], MovePlan | PlanFailure] | None = None
         """The last step planned, with what it was asked (see :meth:`plan_move`)."""
         self._tally: dict[Placement, tuple[int, int]] = {}
@@ -292,7 +289,6 @@ class SimClimber:
         here = self.at[1 - self._root]
         if here is None:
             return []
-        self._sweep_here()
         tm = self.tower.members[here.member]
 
         def worse(shift: float) -> tuple[float, float, float]:
@@ -385,30 +381,14 @@ class SimClimber:
         """The planner's ring about the free gripper's member: swept on arrival, and carried
         through the turns made there (see :meth:`HoldPlanner.ring_after`)."""
         if self._ring is None:
-            self._ring = self._sweep()
-            self._swept_here = True
+            here = self._at(1 - self._root)
+            t0 = time.perf_counter()
+            self._ring = self.planner.ring(self.arm.q.copy(), self._at(self._root), here)
+            wall = time.perf_counter() - t0
+            self.plans.append(
+                PlanRecord(self.names[here.member], wall, bool(self._ring.route), "", "turns")
+            )
         return self._ring
-
-    def _sweep_here(self) -> None:
-        """Widen a ring carried through turns with a sweep from the approach the free
-        gripper is at now: a grasp that was not secure is tried again at the turn best for
-        holding, and a sweep from here may reach approaches further round on this side."""
-        ring = self._reachable_ring()
-        if self._swept_here:
-            return
-        swept = self._sweep()
-        for angle, route in swept.route.items():
-            if angle not in ring.route:
-                ring.route[angle], ring.grasp[angle] = route, swept.grasp[angle]
-        self._swept_here = True
-
-    def _sweep(self) -> Ring:
-        here = self._at(1 - self._root)
-        t0 = time.perf_counter()
-        ring = self.planner.ring(self.arm.q.copy(), self._at(self._root), here)
-        wall = time.perf_counter() - t0
-        self.plans.append(PlanRecord(self.names[here.member], wall, bool(ring.route), "", "turns"))
-        return ring
 
     def reroot(self) -> None:
         """The free gripper now holds the robot alone: make it the arm's root. The arm is
@@ -568,7 +548,6 @@ class SimClimber:
             self.arm.set_joints(path[-1])
             self.at[end] = Placement(here.member, here.t, plan.angle_deg)
             self._ring = self.planner.ring_after(ring, here, plan, start)
-            self._swept_here = False
 
         # A cancelled rotation is taken as not made: the arm returns to its start pose.
         return TimedRequest(self.clock, now + self.arm.motion_s(self.arm.q, *path), on_done=turned)
