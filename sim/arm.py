@@ -72,8 +72,8 @@ PATH_STEP_RAD = np.deg2rad(4.0)
 LINE_STARTS = 4
 """A straight line's step that leaves the arm's branch tries this many other starts."""
 REMEMBERED = 20_000
-"""Answers (inverse kinematics, straight lines) remembered before the memory starts again
-(about 20 MB)."""
+"""Answers (inverse kinematics, straight lines) remembered before the memory starts again:
+about 15 MB (measured 0.6-0.8 kB an answer; a tower mission asks about 8000)."""
 CLEARANCE_M = 0.005
 SELF_PAIRS = tuple((i, j) for i in range(8) for j in range(i + 3, 8))
 """Capsules (root gripper, six links, tip gripper) that can fold onto each other: those

@@ -11,7 +11,8 @@ hold, the gripper left behind must be able to back off its member (the first ste
 the start's parked gripper too). The best survivors get
 a straight approach and a joint path from OMPL (``sim.motion``); the first that has both is
 the plan. A hold on the next member that a look-ahead found a way to is weighed first when
-that step is planned from the same start. Failures are typed (:class:`PlanFailure`): the
+that step is planned from the same start, before the inverse kinematics of any other: it is
+the plan when it still leads on. Failures are typed (:class:`PlanFailure`): the
 step, the member and why.
 """
 
