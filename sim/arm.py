@@ -265,9 +265,12 @@ class Arm:
             starts,
             seed,
         )
-        return self._remembered(
-            key, lambda: self._kept_solutions(target, near, allowed, starts, seed)
-        )
+
+        def solve() -> list[Vec]:
+            with self.kept():
+                return self._solutions(target, near, allowed, starts, seed)
+
+        return self._remembered(key, solve)
 
     def _asked(self, *parts: Vec) -> bytes:
         """A query's arrays, with the arm's root, as a key for :meth:`_remembered`."""
@@ -281,17 +284,6 @@ class Arm:
                 self._memory.clear()
             self._memory[key] = compute()
         return [q.copy() for q in self._memory[key]]
-
-    def _kept_solutions(
-        self,
-        target: Pose,
-        near: Vec,
-        allowed: set[tuple[int, int]] | None,
-        starts: int,
-        seed: int,
-    ) -> list[Vec]:
-        with self.kept():
-            return self._solutions(target, near, allowed, starts, seed)
 
     def _solutions(
         self,

@@ -115,11 +115,13 @@ def test_the_same_question_is_answered_from_memory(tower: Tower) -> None:
         target = arm.tip_pose(np.full(7, 0.4))
         first = arm.solutions(target, np.zeros(7), set(), starts=3, seed=5)
         first[0][:] = 9.0  # the caller's copy: the memory keeps its own
-        again = arm.solutions(target, np.zeros(7), set(), starts=3, seed=5)
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(arm, "_solutions", lambda *a: pytest.fail("inverse kinematics again"))
+            again = arm.solutions(target, np.zeros(7), set(), starts=3, seed=5)
         assert np.abs(again[0]).max() < 9.0
-        assert [q.tobytes() for q in again] == [
-            q.tobytes() for q in arm._kept_solutions(target, np.zeros(7), set(), 3, 5)
-        ]
+        arm._memory.clear()
+        fresh = arm.solutions(target, np.zeros(7), set(), starts=3, seed=5)
+        assert [q.tobytes() for q in again] == [q.tobytes() for q in fresh]
         # A search that failed is charged as it was, and not run again.
         planner = JointPlanner(arm)
         q0 = np.zeros(7)
