@@ -38,6 +38,16 @@ def tower(catalogue: Catalogue) -> Tower:
     return load_tower(catalogue, TOWER)
 
 
+@pytest.fixture
+def arm(tower: Tower) -> Iterator[Arm]:
+    """The robot's arm alone in the test tower's collision world."""
+    truss = TrussWorld(tower)
+    try:
+        yield Arm(truss)
+    finally:
+        truss.close()
+
+
 def _climber(
     tower: Tower, world: GraspWorld, faults: ClimberFaults | None = None
 ) -> tuple[SimClimber, SimClock]:
@@ -59,85 +69,70 @@ def _finish(req: TimedRequest, clock: SimClock, limit_s: float = 60.0) -> TimedR
     return req
 
 
-def test_inverse_kinematics_and_exact_re_rooting(tower: Tower) -> None:
-    truss = TrussWorld(tower)
-    try:
-        arm = Arm(truss)
-        root = Pose(np.array([0.3, -0.2, 0.5]), np.eye(3))
+def test_inverse_kinematics_and_exact_re_rooting(arm: Arm) -> None:
+    root = Pose(np.array([0.3, -0.2, 0.5]), np.eye(3))
+    arm.set_root(root)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        q = rng.uniform(-1.5, 1.5, 7)
+        target = arm.tip_pose(q)
+        solved = arm.solve(target, np.zeros(7))
+        assert solved is not None
+        pose = arm.tip_pose(solved)
+        assert np.linalg.norm(pose.position - target.position) < 0.002
+        assert np.abs(pose.rotation - target.rotation).max() < 0.03
+        # Read from the other end, the same arm is its joints reversed.
+        arm.set_root(target)
+        back = arm.tip_pose(q[::-1] * REVERSED_SIGNS)
+        assert np.allclose(back.position, root.position, atol=1e-6)
+        assert np.allclose(back.rotation, root.rotation, atol=1e-6)
         arm.set_root(root)
-        rng = np.random.default_rng(0)
-        for _ in range(3):
-            q = rng.uniform(-1.5, 1.5, 7)
-            target = arm.tip_pose(q)
-            solved = arm.solve(target, np.zeros(7))
-            assert solved is not None
-            pose = arm.tip_pose(solved)
-            assert np.linalg.norm(pose.position - target.position) < 0.002
-            assert np.abs(pose.rotation - target.rotation).max() < 0.03
-            # Read from the other end, the same arm is its joints reversed.
-            arm.set_root(target)
-            back = arm.tip_pose(q[::-1] * REVERSED_SIGNS)
-            assert np.allclose(back.position, root.position, atol=1e-6)
-            assert np.allclose(back.rotation, root.rotation, atol=1e-6)
-            arm.set_root(root)
-        far = Pose(np.array([3.0, 0.0, 0.5]), np.eye(3))
-        assert arm.solve(far, np.zeros(7)) is None  # beyond the arm's reach
-    finally:
-        truss.close()
+    far = Pose(np.array([3.0, 0.0, 0.5]), np.eye(3))
+    assert arm.solve(far, np.zeros(7)) is None  # beyond the arm's reach
 
 
-def test_the_self_collision_check_agrees_with_every_pair_measured(tower: Tower) -> None:
-    truss = TrussWorld(tower)
-    try:
-        arm = Arm(truss)
-        arm.set_root(Pose(np.array([0.3, -0.2, 0.5]), np.eye(3)))
-        rng = np.random.default_rng(1)
-        verdicts = []
-        for _ in range(300):
-            arm.set_joints(rng.uniform(-arm.limits, arm.limits))
-            ends = arm._capsules().tolist()
-            every = any(
-                _segment_gap(*ends[a], *ends[b]) < r
-                for a, b, r in zip(_PAIR_A, _PAIR_B, arm._pair_radii, strict=True)
-            )
-            verdicts.append(every)
-            assert (arm._self_hit() is not None) == every
-        assert 0 < sum(verdicts) < len(verdicts)  # both kinds of pose were checked
-    finally:
-        truss.close()
+def test_the_self_collision_check_agrees_with_every_pair_measured(arm: Arm) -> None:
+    arm.set_root(Pose(np.array([0.3, -0.2, 0.5]), np.eye(3)))
+    rng = np.random.default_rng(1)
+    verdicts = []
+    for _ in range(300):
+        arm.set_joints(rng.uniform(-arm.limits, arm.limits))
+        ends = arm._capsules().tolist()
+        every = any(
+            _segment_gap(*ends[a], *ends[b]) < r
+            for a, b, r in zip(_PAIR_A, _PAIR_B, arm._pair_radii, strict=True)
+        )
+        verdicts.append(every)
+        assert (arm._self_hit() is not None) == every
+    assert 0 < sum(verdicts) < len(verdicts)  # both kinds of pose were checked
 
 
-def test_the_same_question_is_answered_from_memory(tower: Tower) -> None:
-    truss = TrussWorld(tower)
-    try:
-        arm = Arm(truss)
-        arm.set_root(Pose(np.array([5.0, 5.0, 5.0]), np.eye(3)))  # clear of the truss
-        target = arm.tip_pose(np.full(7, 0.4))
-        first = arm.solutions(target, np.zeros(7), set(), starts=3, seed=5)
-        first[0][:] = 9.0  # the caller's copy: the memory keeps its own
-        with pytest.MonkeyPatch.context() as mp:
-            mp.setattr(arm, "_solutions", lambda *a: pytest.fail("inverse kinematics again"))
-            again = arm.solutions(target, np.zeros(7), set(), starts=3, seed=5)
-        assert np.abs(again[0]).max() < 9.0
-        arm._memory.clear()
-        fresh = arm.solutions(target, np.zeros(7), set(), starts=3, seed=5)
-        assert [q.tobytes() for q in again] == [q.tobytes() for q in fresh]
-        # A search that failed is charged as it was, and not run again.
-        planner = JointPlanner(arm)
-        q0 = np.zeros(7)
-        rng = np.random.default_rng(0)
-        poses = (rng.uniform(-arm.limits, arm.limits) for _ in range(1000))
-        q1 = next(q for q in poses if arm.collision(q, set()) is not None)  # folded onto itself
-        assert arm.collision(q0, set()) is None
-        failed = planner.plan(q0, q1, set(), seed=2, budget=200)
-        assert failed.path is None
-        assert failed.checks > 0
-        repeat = planner.plan(q0, q1, set(), seed=2, budget=200)
-        assert repeat.path is None
-        assert repeat.checks == failed.checks
-        assert len(planner.searches) == 1
-    finally:
-        truss.close()
+def test_the_same_question_is_answered_from_memory(arm: Arm) -> None:
+    arm.set_root(Pose(np.array([5.0, 5.0, 5.0]), np.eye(3)))  # clear of the truss
+    target = arm.tip_pose(np.full(7, 0.4))
+    first = arm.solutions(target, np.zeros(7), set(), starts=3, seed=5)
+    first[0][:] = 9.0  # the caller's copy: the memory keeps its own
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(arm, "_solutions", lambda *a: pytest.fail("inverse kinematics again"))
+        again = arm.solutions(target, np.zeros(7), set(), starts=3, seed=5)
+    assert np.abs(again[0]).max() < 9.0
+    arm._memory.clear()
+    fresh = arm.solutions(target, np.zeros(7), set(), starts=3, seed=5)
+    assert [q.tobytes() for q in again] == [q.tobytes() for q in fresh]
+    # A search that failed is charged as it was, and not run again.
+    planner = JointPlanner(arm)
+    q0 = np.zeros(7)
+    rng = np.random.default_rng(0)
+    poses = (rng.uniform(-arm.limits, arm.limits) for _ in range(1000))
+    q1 = next(q for q in poses if arm.collision(q, set()) is not None)  # folded onto itself
+    assert arm.collision(q0, set()) is None
+    failed = planner.plan(q0, q1, set(), seed=2, budget=200)
+    assert failed.path is None
+    assert failed.checks > 0
+    repeat = planner.plan(q0, q1, set(), seed=2, budget=200)
+    assert repeat.path is None
+    assert repeat.checks == failed.checks
+    assert len(planner.searches) == 1
 
 
 def test_moves_are_planned_clear_of_the_truss(climber: tuple[SimClimber, SimClock]) -> None:
