@@ -301,6 +301,8 @@ class HoldPlanner:
             plan = self._plan_move(q0, root, free, index, t, tolerance, attempt, step, then)
             if (isinstance(plan, MovePlan) and plan.ahead) or tolerance >= WIDE_TOLERANCE:
                 return plan
+            if self._searches_left <= 0:
+                return plan  # a wider look could weigh holds but take no path to one
             # No hold near t leaves the next step a start: look further along the member.
             wide = self._plan_move(q0, root, free, index, t, WIDE_TOLERANCE, attempt, step, then)
             if isinstance(wide, MovePlan) and (wide.ahead or not isinstance(plan, MovePlan)):
