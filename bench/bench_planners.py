@@ -40,7 +40,8 @@ def main() -> None:
     queries: list[Search] = []
 
     def record(c: SimClimber) -> None:
-        queries.extend(c.planner.motion.searches)
+        # Each replayed towards its one goal (a search towards several holds is left out).
+        queries.extend(q for q in c.planner.motion.searches if q.goals == 1)
 
     for seed in (int(s) for s in args.seeds.split(",")):
         r = run_mission(mission, model, seed=seed, on_climber=record)

@@ -70,6 +70,8 @@ class Search:
     solved: bool
     checks: int
     wall_s: float
+    goals: int = 1
+    """How many goals the search aimed at together (``q1`` the first)."""
 
 
 @dataclass(frozen=True)
@@ -113,32 +115,49 @@ class JointPlanner:
         planner's; none with a budget of 0), simplified; its path is checked again joint by
         joint. A query solved before (a look-ahead's, say) is answered with the same path, and
         a search that failed is not run again."""
+        return self.plan_any(q0, [q1], allowed, seed, budget, vias)[1]
+
+    def plan_any(
+        self,
+        q0: Vec,
+        goals: Sequence[Vec],
+        allowed: set[tuple[int, int]],
+        seed: int = 0,
+        budget: int | None = None,
+        vias: Sequence[Vec] = (),
+    ) -> tuple[int, MotionResult]:
+        """A path from q0 to one of ``goals`` (best first) and which: as :meth:`plan`, each
+        goal's straight line and known path and ``vias`` in turn, then one search towards
+        all of them at once (the goal tree grows from the first, the others join it as it
+        grows), which explores the arm's space once for every goal."""
         t0 = time.perf_counter()
         arm = self.arm
-        if arm.path_collision(q0, q1, allowed) is None:
-            return MotionResult([q1], 0, time.perf_counter() - t0)
-        key = self._key(q0, q1, allowed)
-        if key in self._solved:
-            return MotionResult(self._solved[key], 0, time.perf_counter() - t0)
-        for via in vias:
-            if (
-                arm.path_collision(q0, via, allowed) is None
-                and arm.path_collision(via, q1, allowed) is None
-            ):
-                return MotionResult([via, q1], 0, time.perf_counter() - t0)
+        keys = [self._key(q0, q1, allowed) for q1 in goals]
+        for k, q1 in enumerate(goals):
+            if arm.path_collision(q0, q1, allowed) is None:
+                return k, MotionResult([q1], 0, time.perf_counter() - t0)
+            if keys[k] in self._solved:
+                return k, MotionResult(self._solved[keys[k]], 0, time.perf_counter() - t0)
+        for k, q1 in enumerate(goals):
+            for via in vias:
+                if (
+                    arm.path_collision(q0, via, allowed) is None
+                    and arm.path_collision(via, q1, allowed) is None
+                ):
+                    return k, MotionResult([via, q1], 0, time.perf_counter() - t0)
         budget = self.budget if budget is None else budget
         if budget <= 0:
-            return MotionResult(None, 0, time.perf_counter() - t0)
-        failed = (key, seed, budget)
+            return 0, MotionResult(None, 0, time.perf_counter() - t0)
+        failed = (tuple(keys), seed, budget)
         if failed in self._failed:
             # Charged as the search was, so that what is planned after does not depend on
             # what was remembered.
-            return MotionResult(None, self._failed[failed], time.perf_counter() - t0)
+            return 0, MotionResult(None, self._failed[failed], time.perf_counter() - t0)
         spent = 0
         path = None
         for attempt in range(VERIFY_ATTEMPTS):
             with arm.kept():
-                path, checks = self._search(q0, q1, allowed, seed + attempt, budget)
+                path, checks = self._search(q0, goals, allowed, seed + attempt, budget)
             spent += checks
             if path is None or all(
                 arm.path_collision(a, b, allowed) is None for a, b in itertools.pairwise(path)
@@ -149,16 +168,26 @@ class JointPlanner:
             log.debug("OMPL's path grazes the truss between its checks; searching again")
             path = None
         wall = time.perf_counter() - t0
+        q1 = goals[0]
         self.searches.append(
             Search(
-                arm.root, q0.copy(), q1.copy(), frozenset(allowed), path is not None, spent, wall
+                arm.root,
+                q0.copy(),
+                q1.copy(),
+                frozenset(allowed),
+                path is not None,
+                spent,
+                wall,
+                len(goals),
             )
         )
-        if path is not None:
-            self._solved[key] = path[1:]
-        else:
+        if path is None:
             self._failed[failed] = spent
-        return MotionResult(None if path is None else path[1:], spent, wall)
+            return 0, MotionResult(None, spent, wall)
+        reached = min(range(len(goals)), key=lambda k: float(np.abs(goals[k] - path[-1]).max()))
+        path[-1] = goals[reached].copy()
+        self._solved[keys[reached]] = path[1:]
+        return reached, MotionResult(path[1:], spent, wall)
 
     def known(self, q0: Vec, q1: Vec, allowed: set[tuple[int, int]]) -> bool:
         """Whether a search has solved this query already (from the arm's root now)."""
@@ -172,7 +201,7 @@ class JointPlanner:
         )
 
     def _search(
-        self, q0: Vec, q1: Vec, allowed: set[tuple[int, int]], seed: int, budget: int
+        self, q0: Vec, goals: Sequence[Vec], allowed: set[tuple[int, int]], seed: int, budget: int
     ) -> tuple[list[Vec] | None, int]:
         arm = self.arm
         n = len(q0)
@@ -193,10 +222,23 @@ class JointPlanner:
         setup.setStateValidityChecker(valid)
         si = setup.getSpaceInformation()
         si.setStateValidityCheckingResolution(SEARCH_STEP_RAD / space.getMaximumExtent())
-        start, goal = space.allocState(), space.allocState()
+        start = space.allocState()
         for j in range(n):
-            start[j], goal[j] = float(q0[j]), float(q1[j])
-        setup.setStartAndGoalStates(start, goal)
+            start[j] = float(q0[j])
+        ends = []
+        for q1 in goals:
+            goal = space.allocState()
+            for j in range(n):
+                goal[j] = float(q1[j])
+            ends.append(goal)
+        if len(ends) == 1:
+            setup.setStartAndGoalStates(start, ends[0])
+        else:
+            setup.setStartState(start)
+            targets = ob.GoalStates(si)
+            for goal in ends:
+                targets.addState(goal)
+            setup.setGoal(targets)
         planner = PLANNERS[self.planner](si)
         if hasattr(planner, "setRange"):
             planner.setRange(RANGE_RAD)
@@ -217,7 +259,7 @@ class JointPlanner:
             np.fromiter((p.getState(k)[j] for j in range(n)), np.float64, n)
             for k in range(p.getStateCount())
         ]
-        states[0], states[-1] = q0.copy(), q1.copy()
+        states[0] = q0.copy()
         return states, checks[0]
 
 

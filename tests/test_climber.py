@@ -4,7 +4,7 @@ injected faults, on the two-panel test tower."""
 from __future__ import annotations
 
 from collections.abc import Iterator
-from itertools import pairwise
+from itertools import islice, pairwise
 from pathlib import Path
 
 import numpy as np
@@ -458,3 +458,27 @@ def test_the_robots_load_on_a_grasp() -> None:
     upright = hang_load(chain, robot, np.zeros(3), np.array([0.0, 0.0, 1.0]))
     assert upright.axial_n == pytest.approx(-robot.weight_n)
     assert upright.torque_nm == pytest.approx(0.0)
+
+
+def test_one_search_towards_several_goals_ends_at_one_of_them(arm: Arm) -> None:
+    arm.set_root(Pose(np.array([5.0, 5.0, 5.0]), np.eye(3)))  # only itself to fold onto
+    rng = np.random.default_rng(3)
+    poses = (rng.uniform(-arm.limits, arm.limits) for _ in range(10_000))
+    clear = (q for q in poses if arm.collision(q, set()) is None)
+    q0 = next(clear)
+    goals = list(islice((q for q in clear if arm.path_collision(q0, q, set()) is not None), 3))
+    assert len(goals) == 3  # no straight move to any of them
+    planner = JointPlanner(arm)
+    k, result = planner.plan_any(q0, goals, set(), seed=1)
+    assert result.path is not None
+    assert result.checks > 0
+    assert np.array_equal(result.path[-1], goals[k])
+    for a, b in pairwise([q0, *result.path]):
+        assert arm.path_collision(a, b, set()) is None
+    assert planner.searches[-1].goals == 3
+    # The goal reached is known: a step asking for it alone gets the same path, unsearched.
+    assert planner.known(q0, goals[k], set())
+    again = planner.plan(q0, goals[k], set(), seed=9)
+    assert again.checks == 0
+    assert again.path is not None
+    assert [q.tobytes() for q in again.path] == [q.tobytes() for q in result.path]
