@@ -68,11 +68,15 @@ IK_WANTED = 40
 """A step stops its IK search once it has this many arm configurations to weigh."""
 PLANNED = 12
 """Ranked candidates whose approach and look-ahead are checked."""
-SEARCHES_PER_STEP = 5
-"""Joint-path searches a step may spend over every way off the old member and the wider
-look along its member (with OMPL's check budget, about 4 s in all) before it gives up. In
-the failing missions traced, a transfer solved at all was solved by the first or second
-search; each further way off costs the holds' inverse kinematics again (about 0.5 s)."""
+SEARCHES_PER_STEP = 3
+"""Joint-path searches (of OMPL's check budget each) a step may spend over every way off
+the old member and the wider look along its member before it gives up: the best hold's
+alone, then, once a search has failed, one towards every other hold at once (which counts
+as ``TOGETHER``). Measured on the heaviest missions (towers 3, 7, 8, 14, 23, 25, 32, 37,
+seeds 2 and 14), one at a time the first search solved 23 of 116 transfers and the second
+to fifth 12 of 299: a step that fails its first search is mostly boxed in."""
+TOGETHER = 2
+"""Searches' budget that one search towards several holds may spend."""
 BOXED_IN = 3
 """Failed joint-path searches from one backed-off start (over every step planned from it)
 after which it is taken as boxed in: steps from it take straight moves only. A hold whose
@@ -207,6 +211,8 @@ class HoldPlanner:
         """Holds whose grasp was not secure on this climb: no step chooses them again."""
         self.motion = JointPlanner(arm) if planner is None else JointPlanner(arm, planner)
         self._searches_left = SEARCHES_PER_STEP
+        self._searched_in_vain = False
+        """Whether a search of this step failed (the holds after it are searched together)."""
         self._lookahead_checks = LOOKAHEAD_CHECKS
         self._frames: dict[tuple[int, float], tuple[Vec, Vec]] = {}
         """(member, frame angle) -> the palm's rotation and its offset from the member's
@@ -296,6 +302,7 @@ class HoldPlanner:
         step = f"move to {self.name(index)} at t = {t:.2f}"
         # Shared by every way off, the wider look below and (checks) the look-aheads.
         self._searches_left = SEARCHES_PER_STEP
+        self._searched_in_vain = False
         self._lookahead_checks = LOOKAHEAD_CHECKS
         with self.arm.kept():
             plan = self._plan_move(q0, root, free, index, t, tolerance, attempt, step, then)
@@ -516,6 +523,7 @@ class HoldPlanner:
         looked = int(floor > 0)
         here = (root, start.tobytes())
         boxed = self._failed_from.get(here, 0) >= BOXED_IN
+        together: list[tuple[_Candidate, Placement, list[Vec], int]] = []
         for c, p, approach in ordered:
             if self._searches_left <= 0:
                 break
@@ -531,6 +539,9 @@ class HoldPlanner:
             looked += int(grade > 0 and then is not None)
             if grade <= floor or (fallback is not None and grade <= fallback[0]):
                 continue  # a hold the other gripper cannot leave is a dead end: never
+            if transfer is None and self._searched_in_vain:
+                together.append((c, p, approach, grade))
+                continue
             if transfer is None:
                 self._searches_left -= 1
                 transfer = self.motion.plan(
@@ -538,12 +549,36 @@ class HoldPlanner:
                 )
             if transfer.path is None:
                 self._failed_from[here] = self._failed_from.get(here, 0) + 1
+                self._searched_in_vain = True
                 continue
             path = [*transfer.path, *approach[::-1][1:], c.q]
             plan = MovePlan(p, path, c.score, considered, ahead=grade == 2)
             if grade == 2:
                 return plan
             fallback = (grade, plan)
+        # The holds left, the best grade first, in one search that explores for them all.
+        together.sort(key=lambda v: -v[3])
+        while together and self._searches_left > 0:
+            units = min(TOGETHER, self._searches_left)
+            self._searches_left -= units
+            k, transfer = self.motion.plan_any(
+                start,
+                [v[2][-1] for v in together],
+                free_set,
+                derived_seed(self.seed, "transfer together", index, len(together), attempt),
+                units * self.motion.budget,
+                self._tucks(root),
+            )
+            if transfer.path is None:
+                self._failed_from[here] = self._failed_from.get(here, 0) + units
+                break
+            c, p, approach, grade = together[k]
+            path = [*transfer.path, *approach[::-1][1:], c.q]
+            plan = MovePlan(p, path, c.score, considered, ahead=grade == 2)
+            if grade == 2:
+                return plan
+            fallback = (grade, plan)
+            together = [v for v in together if v[3] > grade]
         if fallback is not None:
             log.info("%s: no hold with a path reaches the next member from its start", step)
             return fallback[1]
