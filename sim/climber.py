@@ -167,8 +167,9 @@ class SimClimber:
         self.denied = 0
         self.plans: list[PlanRecord] = []
         self._ring: Ring | None = None
-        self._last_plan: tuple[tuple[Any, ...], MovePlan | PlanFailure] | None = None
-        """The last step planned, with what it was asked (see :meth:`plan_move`)."""
+        self._answered: dict[tuple[Any, ...], MovePlan | PlanFailure] = {}
+        """The steps planned since the free gripper last moved, by what they were asked (see
+        :meth:`plan_move`)."""
         self._tally: dict[Placement, tuple[int, int]] = {}
         """Per hold: its grasps on this climb that were secure by the rule, and all of them."""
         self._planned: tuple[Placement, tuple[int, float] | None] | None = None
@@ -260,6 +261,7 @@ class SimClimber:
             self.at[free] = plan.placement
             self._planned = (plan.placement, then if plan.ahead else None)
             self._ring = None
+            self._answered.clear()
 
         now = self.clock()
         return TimedRequest(self.clock, now + self.arm.motion_s(self.arm.q, *path), on_done=arrived)
@@ -347,13 +349,13 @@ class SimClimber:
         """Plan the free gripper's step to member ``index`` near ``t``, leaving ``then``
         (member index, t) reachable (with ``onward``, or fail; the robot does not move); the
         planning's wall time and outcome go to :attr:`plans`. The same step asked again
-        before the robot has moved or grasped (after a refusal for ``onward``, say) is
-        answered with the same plan, without planning again."""
+        before the robot has moved or grasped (after a refusal for ``onward``, or a shift
+        that found no way, say) is answered with the same plan, without planning again."""
         name = self.names[index if then is None or kind == "move" else then[0]]
         asked = (self.arm.q.tobytes(), *self.at, self._root, index, t, tolerance, then)
         asked += (self.grasps,)
-        if self._last_plan is not None and self._last_plan[0] == asked:
-            plan = self._last_plan[1]
+        if asked in self._answered:
+            plan = self._answered[asked]
         else:
             t0 = time.perf_counter()
             plan = self.planner.plan_move(
@@ -366,7 +368,7 @@ class SimClimber:
                 attempt=self.grasps,
                 then=then,
             )
-            self._last_plan = (asked, plan)
+            self._answered[asked] = plan
             wall = time.perf_counter() - t0
             reason = "" if isinstance(plan, MovePlan) else str(plan)
             self.plans.append(PlanRecord(name, wall, not reason, reason, kind))
