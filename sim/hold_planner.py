@@ -10,10 +10,12 @@ keeps only those from which the *next* step can start: after the load moves onto
 hold, the gripper left behind must be able to back off its member (the first step from
 the start's parked gripper too). The best survivors get
 a straight approach and a joint path from OMPL (``sim.motion``); the first that has both is
-the plan. A hold on the next member that a look-ahead found a way to is weighed first when
-that step is planned from the same start, before the inverse kinematics of any other: it is
-the plan when it still leads on. Failures are typed (:class:`PlanFailure`): the
-step, the member and why.
+the plan. Once a search of the step has failed, the holds left are searched for together,
+in one search towards all of them (a failed search mostly means the arm is boxed in, and
+one by one each would cost a search's whole budget). A hold on the next member that a
+look-ahead found a way to is weighed first when that step is planned from the same start,
+before the inverse kinematics of any other: it is the plan when it still leads on.
+Failures are typed (:class:`PlanFailure`): the step, the member and why.
 """
 
 from __future__ import annotations

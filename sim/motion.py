@@ -7,6 +7,8 @@ joint by joint, as every other motion of the arm is (:meth:`Arm.path_collision`)
 search is cut off after a number of validity checks (``budget``), not after a wall-clock
 time, so that a seed gives the same path on any machine however loaded; a wall-clock cap
 only guards against a pathological query. OMPL's random numbers are reseeded for every query.
+A query may name several goals (:meth:`JointPlanner.plan_any`): one search explores for all
+of them, and the path ends at the one it reaches.
 """
 
 from __future__ import annotations
