@@ -16,7 +16,7 @@ load and open the other gripper.
         ├── Recognise the mapped member (the first look, else open, move to another hold
         │   on the member if there is one, and look again)
         │   └── Recognise beam (``recognise_beam``), Hold securely: secure? and the load
-        │       test, or (open, next approach, turn, grasp, secure? and the load test) x3,
+        │       test, or (open, next approach, turn, grasp, secure? and the load test) x6,
         │       Is it the mapped member?
         ├── Keep the planned approach: the hold leaves the next step a start, or (open,
         │   turn back to the approach the move planned, grasp, hold securely)
@@ -66,7 +66,11 @@ from trusstouch.skills.gripper_interface import Gripper, Request
 from trusstouch.skills.model import TactileModel
 
 CLIMB = "/climb"
-HOLD_ATTEMPTS = 3
+HOLD_ATTEMPTS = 6
+"""Grasps a hold is given to become secure. On a thin profile few approaches may be reached
+and each holds only some grasps (the grasp's pose varies): on generated tower 31's L 40
+diagonal, five reachable approaches and three tries at each of two holds all failed, where
+six found a secure one."""
 DETOUR_TRIES = 2
 """A detour whose move to the member fails is climbed again from where it stopped (round
 every member it stopped at or set out from)."""
@@ -411,7 +415,7 @@ def _regrasp(
 
 def _hold_securely(timeout_s: float) -> py_trees.behaviour.Behaviour:
     """Secure? and load-tested, or (open, next reachable approach, turn, grasp again,
-    secure? and load-tested), three times."""
+    secure? and load-tested), up to ``HOLD_ATTEMPTS`` times."""
     retry = py_trees.composites.Sequence(
         "Regrasp to hold",
         memory=True,
