@@ -191,6 +191,20 @@ class _Candidate:
     """The fraction of the grasp's load capacity the robot hanging there takes."""
 
 
+def _move_plan(
+    c: _Candidate,
+    p: Placement,
+    approach: list[Vec],
+    transfer: list[Vec],
+    considered: int,
+    grade: int,
+) -> MovePlan:
+    """The step to hold ``p`` (candidate ``c``): the transfer to the backed-off pose, the
+    straight approach, the grasp; it leads on when its look-ahead ``grade`` is 2."""
+    path = [*transfer, *approach[::-1][1:], c.q]
+    return MovePlan(p, path, c.score, considered, ahead=grade == 2)
+
+
 class HoldPlanner:
     """Plans the free gripper's holds and motions for a robot rooted on ``tower``."""
 
@@ -553,8 +567,7 @@ class HoldPlanner:
                 self._failed_from[here] = self._failed_from.get(here, 0) + 1
                 self._searched_in_vain = True
                 continue
-            path = [*transfer.path, *approach[::-1][1:], c.q]
-            plan = MovePlan(p, path, c.score, considered, ahead=grade == 2)
+            plan = _move_plan(c, p, approach, transfer.path, considered, grade)
             if grade == 2:
                 return plan
             fallback = (grade, plan)
@@ -575,8 +588,7 @@ class HoldPlanner:
                 self._failed_from[here] = self._failed_from.get(here, 0) + units
                 break
             c, p, approach, grade = together[k]
-            path = [*transfer.path, *approach[::-1][1:], c.q]
-            plan = MovePlan(p, path, c.score, considered, ahead=grade == 2)
+            plan = _move_plan(c, p, approach, transfer.path, considered, grade)
             if grade == 2:
                 return plan
             fallback = (grade, plan)

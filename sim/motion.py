@@ -170,12 +170,11 @@ class JointPlanner:
             log.debug("OMPL's path grazes the truss between its checks; searching again")
             path = None
         wall = time.perf_counter() - t0
-        q1 = goals[0]
         self.searches.append(
             Search(
                 arm.root,
                 q0.copy(),
-                q1.copy(),
+                goals[0].copy(),
                 frozenset(allowed),
                 path is not None,
                 spent,
@@ -233,7 +232,7 @@ class JointPlanner:
             for j in range(n):
                 goal[j] = float(q1[j])
             ends.append(goal)
-        if len(ends) == 1:
+        if len(ends) == 1:  # OMPL's single goal state, as every one-goal query had
             setup.setStartAndGoalStates(start, ends[0])
         else:
             setup.setStartState(start)
