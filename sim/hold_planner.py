@@ -62,11 +62,8 @@ WIDE_TOLERANCE = 0.45
 leaves the next step a start."""
 IK_CANDIDATES = 80
 """Holds (t, approach) ranked best before inverse kinematics that get an IK search."""
-IK_STARTS = 4
-IK_CLOSINGS = 8
-"""When the seeded starts find the arm reaches no hold (holds near the arm's reach or
-folded round a node, which few random starts miss), every way the chain closes is weighed
-per hold, in closed form: up to this many (all of them)."""
+IK_ANSWERS = 4
+"""Arm configurations weighed per hold (the nearest of as many ways the chain closes)."""
 IK_WANTED = 40
 """A step stops its IK search once it has this many arm configurations to weigh."""
 PLANNED = 12
@@ -402,27 +399,18 @@ class HoldPlanner:
         root: Placement,
         index: int,
         ranked: list[tuple[float, float, float]],
-        attempt: int,
-        starts: int = IK_STARTS,
+        answers: int = IK_ANSWERS,
         wanted: int | None = None,
-        closed_form: bool = False,
     ) -> list[_Candidate]:
         """Holds on member ``index`` the arm reaches from ``start``: every IK branch of the
-        ``IK_CANDIDATES`` best ``ranked`` pairs (or until ``wanted`` are found), best first;
-        found from ``starts`` seeded starts, or with ``closed_form`` every way the chain
-        closes."""
+        ``IK_CANDIDATES`` best ``ranked`` pairs (or until ``wanted`` are found), best first."""
         near = self.allowed(root, index)
         candidates: list[_Candidate] = []
         for pre, tt, angle in ranked[:IK_CANDIDATES]:
             if wanted is not None and len(candidates) >= wanted:
                 break
             target = self.pose(Placement(index, tt, angle))
-            if closed_form:
-                found = self.arm.closings(target, start, near, IK_CLOSINGS)
-            else:
-                seed = derived_seed(self.seed, "hold ik", index, round(angle) % 360, attempt)
-                found = self.arm.solutions(target, start, near, starts=starts, seed=seed)
-            for q in found:
+            for q in self.arm.solutions(target, start, near, answers):
                 motion = float(np.abs(q - start).max())
                 clearance = self._clearance(q, near)
                 score = pre + motion / MOTION_RAD + 2.0 * (CLEARANCE_M - clearance) / CLEARANCE_M
@@ -460,8 +448,7 @@ class HoldPlanner:
         if not ranked:
             return PlanFailure(FailureKind.NO_REACH, name, step, "every approach touches the truss")
         # The hold a look-ahead vouched for from this very start is weighed before any other
-        # is searched for (the inverse kinematics below, seeded by the attempt, need not
-        # even find it again); it is the plan when it still leads on.
+        # is searched for; it is the plan when it still leads on.
         promised = self._promise(root, index, start)
         if promised is not None and abs(promised.t - t) > tolerance + 1e-9:
             promised = None
@@ -472,11 +459,7 @@ class HoldPlanner:
             )
             if isinstance(vouched, MovePlan) and vouched.ahead:
                 return vouched
-        candidates = self._candidates(start, root, index, ranked, attempt, wanted=IK_WANTED)
-        if not candidates:
-            candidates = self._candidates(
-                start, root, index, ranked, attempt, wanted=IK_WANTED, closed_form=True
-            )
+        candidates = self._candidates(start, root, index, ranked, wanted=IK_WANTED)
         if vouched is not None:
             promised = None  # weighed already
         elif promised is not None:
@@ -694,10 +677,7 @@ class HoldPlanner:
             if back is not None and self.clear(back[-1], root):
                 yield back
         for k, way in enumerate(self._ways(here)[:3]):
-            ik_seed = derived_seed(self.seed, "back-off ik", free.member, k)
-            goals = self.arm.solutions(
-                way[-1], q0, self.allowed(root, None), starts=8, seed=ik_seed
-            )
+            goals = self.arm.solutions(way[-1], q0, self.allowed(root, None))
             for goal in goals[:2]:
                 seed = derived_seed(self.seed, "back-off path", free.member, k)
                 result = self.motion.plan(q0, goal, near, seed)
@@ -762,9 +742,7 @@ class HoldPlanner:
         """A quick look at the next step: a hold on member ``index`` near ``t`` with a
         straight approach, and a joint path there (a straight move or a short search)."""
         ranked = self._ranked(root, index, t, DEFAULT_TOLERANCE)
-        candidates = self._candidates(
-            start, root, index, ranked, 0, starts=3, wanted=LOOKAHEAD_HOLDS
-        )
+        candidates = self._candidates(start, root, index, ranked, answers=3, wanted=LOOKAHEAD_HOLDS)
         near, free_set = self.allowed(root, index), self.allowed(root, None)
         tried = 0
         seen: list[Vec] = []
@@ -810,7 +788,7 @@ class HoldPlanner:
                     target = self.pose(placed)
                     back = target.backed_off(RETRACT_M)
                     prev = route[-1]
-                    pre = arm.solve(back, prev, free_set, 2)
+                    pre = arm.solve(back, prev, free_set)
                     if pre is None or arm.path_collision(prev, pre, free_set):
                         break
                     route = [*route, pre]

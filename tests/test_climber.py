@@ -117,12 +117,12 @@ def test_every_way_the_chain_closes_reaches_the_target(arm: Arm) -> None:
         # The arm's own pose is on the family the redundancy angle sweeps.
         nearest.append(np.abs((qs - q + np.pi) % (2 * np.pi) - np.pi).max(axis=1).min())
         # Every pose within the joint limits is found from far away, and only such poses.
-        found = arm.closings(target, np.zeros(7))
+        found = arm.solutions(target, np.zeros(7))
         assert found, "a reachable pose not found"
         for f in found:
             assert np.all(np.abs(f) <= arm.limits)
             assert np.linalg.norm(arm.tip_pose(f).position - target.position) < 0.002
-        followed += arm.solutions(target, np.zeros(7), starts=1) != []
+        followed += arm._followed(target, np.zeros(7)) is not None
     assert np.median(nearest) < np.deg2rad(3.0)
     assert followed < 20  # damped least squares alone misses some
 
@@ -146,14 +146,14 @@ def test_the_self_collision_check_agrees_with_every_pair_measured(arm: Arm) -> N
 def test_the_same_question_is_answered_from_memory(arm: Arm) -> None:
     arm.set_root(Pose(np.array([5.0, 5.0, 5.0]), np.eye(3)))  # clear of the truss
     target = arm.tip_pose(np.full(7, 0.4))
-    first = arm.solutions(target, np.zeros(7), set(), starts=3, seed=5)
+    first = arm.solutions(target, np.zeros(7), set(), answers=3)
     first[0][:] = 9.0  # the caller's copy: the memory keeps its own
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(arm, "_solutions", lambda *a: pytest.fail("inverse kinematics again"))
-        again = arm.solutions(target, np.zeros(7), set(), starts=3, seed=5)
+        again = arm.solutions(target, np.zeros(7), set(), answers=3)
     assert np.abs(again[0]).max() < 9.0
     arm._memory.clear()
-    fresh = arm.solutions(target, np.zeros(7), set(), starts=3, seed=5)
+    fresh = arm.solutions(target, np.zeros(7), set(), answers=3)
     assert [q.tobytes() for q in again] == [q.tobytes() for q in fresh]
     # A search that failed is charged as it was, and not run again.
     planner = JointPlanner(arm)
