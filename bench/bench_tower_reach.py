@@ -67,7 +67,7 @@ def main() -> None:
         """Whether an IK pose holds member ``j`` at ``t``; and the straight retreat's speed."""
         for angle in ANGLES:
             target = pose(j, t, angle)
-            q = arm.solve(target, np.zeros(7), {(-1, i), (TIP, j)})
+            q = arm.solve(target, np.zeros(7), {(-1, i), (TIP, j)}, seed=int(angle) % 997)
             if q is not None:
                 line = arm.line(q, target, target.backed_off(0.15), {(-1, i), (TIP, j)})
                 if len(line) < 2:

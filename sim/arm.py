@@ -2,10 +2,10 @@
 elbow, pitch, yaw, roll) between two grippers, in the spirit of Climbot.
 
 The gripper that holds the truss is the arm's root (a fixed base); after each step the
-robot re-roots at the other end, as an inchworm does. Inverse kinematics follows the arm's
-branch by PyBullet's damped least squares and finds the other branches in closed form;
-poses and the joint-space paths between them are checked for collisions with the truss's
-members and between the robot's own links (the paths themselves are planned by
+robot re-roots at the other end, as an inchworm does. Inverse kinematics is PyBullet's
+damped least squares from several seeded starts, each answer checked by forward
+kinematics; poses and the joint-space paths between them are checked for collisions with
+the truss's members and between the robot's own links (the paths themselves are planned by
 ``sim.motion``, on OMPL).
 """
 
@@ -21,7 +21,6 @@ import numpy as np
 import pybullet as pb
 from numpy.typing import NDArray
 
-from trusstouch.sim.arm_branches import branches
 from trusstouch.sim.truss import TrussWorld, quaternion
 
 Vec = NDArray[np.float64]
@@ -70,14 +69,8 @@ ANGLE_TOL_RAD = np.deg2rad(1.5)
 CONVERGED_M, CONVERGED_RAD = 0.0003, np.deg2rad(0.3)
 """IK stops refining once this near the target (a quarter of the tolerance or less)."""
 PATH_STEP_RAD = np.deg2rad(4.0)
-LINE_ANSWERS = 4
-"""A straight line's step that leaves the arm's branch weighs this many other answers."""
-CLOSING_CHECKS = 4
-"""Configurations of one way the chain closes checked for collisions, nearest first,
-before that way is given up."""
-SAME_RAD = np.deg2rad(6.0)
-"""A way the chain closes that passes this near an answer already found is that answer's
-(its samples are 3 deg of the redundancy angle apart)."""
+LINE_STARTS = 4
+"""A straight line's step that leaves the arm's branch tries this many other starts."""
 REMEMBERED = 20_000
 """Answers (inverse kinematics, straight lines) remembered before the memory starts again:
 about 15 MB (measured 0.6-0.8 kB an answer; a tower mission asks about 8000)."""
@@ -258,24 +251,24 @@ class Arm:
         target: Pose,
         near: Vec,
         allowed: set[tuple[int, int]] | None = None,
-        answers: int = 8,
+        starts: int = 8,
+        seed: int = 0,
     ) -> list[Vec]:
-        """At most ``answers`` joint configurations putting the tip gripper at ``target``,
-        nearest ``near`` first: the one damped least squares reaches from ``near`` (the arm
-        staying on its branch), then, while more are asked, the nearest of each way the
-        chain closes (:func:`~trusstouch.sim.arm_branches.branches`). With
-        ``allowed``, only those free of collisions but the allowed ones. Empty when the arm
-        cannot reach ``target``. (Remembered.)"""
+        """Joint angles putting the tip gripper at ``target`` from ``starts`` seeded starts
+        (the first from ``near``), nearest ``near`` first; with ``allowed``, only those free of
+        collisions but the allowed ones. Empty when the arm cannot reach ``target``.
+        (Remembered.)"""
         key = (
             "ik",
             self._asked(target.position, target.rotation, near),
             None if allowed is None else frozenset(allowed),
-            answers,
+            starts,
+            seed,
         )
 
         def solve() -> list[Vec]:
             with self.kept():
-                return self._solutions(target, near, allowed, answers)
+                return self._solutions(target, near, allowed, starts, seed)
 
         return self._remembered(key, solve)
 
@@ -293,95 +286,54 @@ class Arm:
         return [q.copy() for q in self._memory[key]]
 
     def _solutions(
-        self, target: Pose, near: Vec, allowed: set[tuple[int, int]] | None, answers: int
-    ) -> list[Vec]:
-        found: list[Vec] = []
-        q = self._followed(target, near)
-        if q is not None and (allowed is None or self._hits(q, allowed) is None):
-            found.append(q)
-        if len(found) < answers:
-            found += self._closings(target, near, allowed, answers - len(found), found)
-        found.sort(key=lambda f: float(np.abs(f - near).max()))
-        return found
-
-    def _followed(self, target: Pose, near: Vec) -> Vec | None:
-        """Damped least squares from ``near``, or None when it ends beyond a joint limit
-        or off the target."""
-        quat = quaternion(target.rotation)
-        q = near
-        self.set_joints(q)
-        for _ in range(4):
-            sol = pb.calculateInverseKinematics(
-                self.body,
-                TIP,
-                target.position.tolist(),
-                quat,
-                maxNumIterations=100,
-                residualThreshold=1e-6,
-                physicsClientId=self.client,
-            )
-            # Of the turns that give the same pose, the one nearest the reference.
-            raw = np.asarray(sol[:N_JOINTS])
-            q = near + (raw - near + np.pi) % (2 * np.pi) - np.pi
-            self.set_joints(q)
-            if self._at(target, CONVERGED_M, CONVERGED_RAD):
-                break  # converged well inside the tolerance: no more rounds
-        if np.any(np.abs(q) > self.limits) or not self._at(target):
-            return None
-        return q
-
-    def _closings(
         self,
         target: Pose,
         near: Vec,
         allowed: set[tuple[int, int]] | None,
-        answers: int,
-        taken: list[Vec],
+        starts: int,
+        seed: int,
     ) -> list[Vec]:
-        """Of the ``answers`` ways the chain closes nearest ``near`` (but those that pass
-        within ``SAME_RAD`` of a ``taken`` answer), each one's configuration nearest
-        ``near`` within the joint limits (and clear, with ``allowed``: its
-        ``CLOSING_CHECKS`` nearest are tried)."""
-        qs, closing = branches(
-            self.root.position,
-            self.root.rotation,
-            target.position,
-            target.rotation,
-            self.geometry.offsets_m,
-        )
-        # Each joint's turn nearest ``near`` within its limits (the rolls have two).
-        turns = qs[None] + 2 * np.pi * np.asarray([-1.0, 0.0, 1.0])[:, None, None]
-        apart = np.where(np.abs(turns) <= self.limits, np.abs(turns - near), np.inf)
-        pick = np.argmin(apart, axis=0)
-        qs = np.take_along_axis(turns, pick[None], axis=0)[0]
-        inside = np.all(np.isfinite(np.take_along_axis(apart, pick[None], axis=0)[0]), axis=1)
-        qs, closing = qs[inside], closing[inside]
-        if not len(qs):
-            return []
-        distance = np.abs(qs - near).max(axis=1)
-        order = np.lexsort((distance, closing))
-        ways = np.split(order, np.flatnonzero(np.diff(closing[order])) + 1)
-        ways.sort(key=lambda rows: float(distance[rows[0]]))
+        rng = np.random.default_rng(seed)
+        quat = quaternion(target.rotation)
         found: list[Vec] = []
-        for rows in ways:
-            if len(found) >= answers:
-                break
-            if any(np.abs(qs[rows] - f).max(axis=1).min() < SAME_RAD for f in taken):
+        for k in range(starts):
+            q = near if k == 0 else rng.uniform(-self.limits, self.limits)
+            self.set_joints(q)
+            for _ in range(4):
+                sol = pb.calculateInverseKinematics(
+                    self.body,
+                    TIP,
+                    target.position.tolist(),
+                    quat,
+                    maxNumIterations=100,
+                    residualThreshold=1e-6,
+                    physicsClientId=self.client,
+                )
+                # Of the turns that give the same pose, the one nearest the reference.
+                raw = np.asarray(sol[:N_JOINTS])
+                q = near + (raw - near + np.pi) % (2 * np.pi) - np.pi
+                self.set_joints(q)
+                if self._at(target, CONVERGED_M, CONVERGED_RAD):
+                    break  # converged well inside the tolerance: no more rounds
+            if np.any(np.abs(q) > self.limits) or not self._at(target):
                 continue
-            for i in rows[:CLOSING_CHECKS]:
-                if allowed is None or self._hits(qs[i], allowed) is None:
-                    found.append(qs[i].copy())
-                    break
-        return found
+            if any(np.abs(q - f).max() < 1e-3 for f in found):
+                continue
+            if allowed is not None and self._hits(q, allowed) is not None:
+                continue
+            found.append(q)
+        return sorted(found, key=lambda f: float(np.abs(f - near).max()))
 
     def solve(
         self,
         target: Pose,
         near: Vec,
         allowed: set[tuple[int, int]] | None = None,
+        starts: int = 8,
+        seed: int = 0,
     ) -> Vec | None:
         """The solution nearest ``near`` (see :meth:`solutions`), or None."""
-        found = self.solutions(target, near, allowed, answers=1)
+        found = self.solutions(target, near, allowed, starts, seed)
         return found[0] if found else None
 
     def line(
@@ -408,8 +360,8 @@ class Arm:
             p = start.position + (end.position - start.position) * k / n
             target = Pose(p, end.rotation)
             # The nearest answer first; else swing the elbow to another clear answer.
-            options = self.solutions(target, q, allowed, answers=1) or self.solutions(
-                target, q, allowed, answers=LINE_ANSWERS
+            options = self.solutions(target, q, allowed, starts=1) or self.solutions(
+                target, q, allowed, starts=LINE_STARTS, seed=k
             )
             clear = [o for o in options if self.path_collision(q, o, allowed) is None]
             if not clear:

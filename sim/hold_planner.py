@@ -62,8 +62,10 @@ WIDE_TOLERANCE = 0.45
 leaves the next step a start."""
 IK_CANDIDATES = 80
 """Holds (t, approach) ranked best before inverse kinematics that get an IK search."""
-IK_ANSWERS = 4
-"""Arm configurations weighed per hold (the nearest of as many ways the chain closes)."""
+IK_STARTS = 4
+IK_DEEP_STARTS = 10
+"""Starts per hold of a second, deeper IK search when the first finds the arm reaches no
+hold (holds near the arm's reach or folded round a node, which few random starts miss)."""
 IK_WANTED = 40
 """A step stops its IK search once it has this many arm configurations to weigh."""
 PLANNED = 12
@@ -399,7 +401,8 @@ class HoldPlanner:
         root: Placement,
         index: int,
         ranked: list[tuple[float, float, float]],
-        answers: int = IK_ANSWERS,
+        attempt: int,
+        starts: int = IK_STARTS,
         wanted: int | None = None,
     ) -> list[_Candidate]:
         """Holds on member ``index`` the arm reaches from ``start``: every IK branch of the
@@ -410,7 +413,8 @@ class HoldPlanner:
             if wanted is not None and len(candidates) >= wanted:
                 break
             target = self.pose(Placement(index, tt, angle))
-            for q in self.arm.solutions(target, start, near, answers):
+            seed = derived_seed(self.seed, "hold ik", index, round(angle) % 360, attempt)
+            for q in self.arm.solutions(target, start, near, starts=starts, seed=seed):
                 motion = float(np.abs(q - start).max())
                 clearance = self._clearance(q, near)
                 score = pre + motion / MOTION_RAD + 2.0 * (CLEARANCE_M - clearance) / CLEARANCE_M
@@ -448,7 +452,8 @@ class HoldPlanner:
         if not ranked:
             return PlanFailure(FailureKind.NO_REACH, name, step, "every approach touches the truss")
         # The hold a look-ahead vouched for from this very start is weighed before any other
-        # is searched for; it is the plan when it still leads on.
+        # is searched for (the inverse kinematics below, seeded by the attempt, need not
+        # even find it again); it is the plan when it still leads on.
         promised = self._promise(root, index, start)
         if promised is not None and abs(promised.t - t) > tolerance + 1e-9:
             promised = None
@@ -459,7 +464,11 @@ class HoldPlanner:
             )
             if isinstance(vouched, MovePlan) and vouched.ahead:
                 return vouched
-        candidates = self._candidates(start, root, index, ranked, wanted=IK_WANTED)
+        candidates = self._candidates(start, root, index, ranked, attempt, wanted=IK_WANTED)
+        if not candidates:
+            candidates = self._candidates(
+                start, root, index, ranked, attempt, IK_DEEP_STARTS, IK_WANTED
+            )
         if vouched is not None:
             promised = None  # weighed already
         elif promised is not None:
@@ -677,7 +686,10 @@ class HoldPlanner:
             if back is not None and self.clear(back[-1], root):
                 yield back
         for k, way in enumerate(self._ways(here)[:3]):
-            goals = self.arm.solutions(way[-1], q0, self.allowed(root, None))
+            ik_seed = derived_seed(self.seed, "back-off ik", free.member, k)
+            goals = self.arm.solutions(
+                way[-1], q0, self.allowed(root, None), starts=8, seed=ik_seed
+            )
             for goal in goals[:2]:
                 seed = derived_seed(self.seed, "back-off path", free.member, k)
                 result = self.motion.plan(q0, goal, near, seed)
@@ -742,7 +754,9 @@ class HoldPlanner:
         """A quick look at the next step: a hold on member ``index`` near ``t`` with a
         straight approach, and a joint path there (a straight move or a short search)."""
         ranked = self._ranked(root, index, t, DEFAULT_TOLERANCE)
-        candidates = self._candidates(start, root, index, ranked, answers=3, wanted=LOOKAHEAD_HOLDS)
+        candidates = self._candidates(
+            start, root, index, ranked, 0, starts=3, wanted=LOOKAHEAD_HOLDS
+        )
         near, free_set = self.allowed(root, index), self.allowed(root, None)
         tried = 0
         seen: list[Vec] = []
@@ -788,7 +802,7 @@ class HoldPlanner:
                     target = self.pose(placed)
                     back = target.backed_off(RETRACT_M)
                     prev = route[-1]
-                    pre = arm.solve(back, prev, free_set)
+                    pre = arm.solve(back, prev, free_set, 2)
                     if pre is None or arm.path_collision(prev, pre, free_set):
                         break
                     route = [*route, pre]

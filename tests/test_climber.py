@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from trusstouch.sim.arm import _PAIR_A, _PAIR_B, Arm, Pose, _segment_gap
-from trusstouch.sim.arm_branches import branches
 from trusstouch.sim.climber import ClimberFaults, SimClimber
 from trusstouch.sim.grasp import GraspWorld
 from trusstouch.sim.hold_planner import (
@@ -92,41 +91,6 @@ def test_inverse_kinematics_and_exact_re_rooting(arm: Arm) -> None:
     assert arm.solve(far, np.zeros(7)) is None  # beyond the arm's reach
 
 
-def test_every_way_the_chain_closes_reaches_the_target(arm: Arm) -> None:
-    rng = np.random.default_rng(3)
-    nearest, followed = [], 0
-    for _ in range(20):
-        rotation, _ = np.linalg.qr(rng.normal(size=(3, 3)))
-        rotation[:, 0] *= np.sign(np.linalg.det(rotation))
-        arm.set_root(Pose(rng.normal(size=3), rotation))
-        q = rng.uniform(-arm.limits, arm.limits)
-        target = arm.tip_pose(q)
-        qs, closing = branches(
-            arm.root.position,
-            arm.root.rotation,
-            target.position,
-            target.rotation,
-            arm.geometry.offsets_m,
-        )
-        assert set(closing.tolist()) <= set(range(8))
-        assert len(qs) == len(closing)
-        for k in rng.choice(len(qs), 10, replace=False):
-            pose = arm.tip_pose(qs[k])
-            assert np.linalg.norm(pose.position - target.position) < 1e-6
-            assert np.abs(pose.rotation - target.rotation).max() < 1e-6
-        # The arm's own pose is on the family the redundancy angle sweeps.
-        nearest.append(np.abs((qs - q + np.pi) % (2 * np.pi) - np.pi).max(axis=1).min())
-        # Every pose within the joint limits is found from far away, and only such poses.
-        found = arm.solutions(target, np.zeros(7))
-        assert found, "a reachable pose not found"
-        for f in found:
-            assert np.all(np.abs(f) <= arm.limits)
-            assert np.linalg.norm(arm.tip_pose(f).position - target.position) < 0.002
-        followed += arm._followed(target, np.zeros(7)) is not None
-    assert np.median(nearest) < np.deg2rad(3.0)
-    assert followed < 20  # damped least squares alone misses some
-
-
 def test_the_self_collision_check_agrees_with_every_pair_measured(arm: Arm) -> None:
     arm.set_root(Pose(np.array([0.3, -0.2, 0.5]), np.eye(3)))
     rng = np.random.default_rng(1)
@@ -146,14 +110,14 @@ def test_the_self_collision_check_agrees_with_every_pair_measured(arm: Arm) -> N
 def test_the_same_question_is_answered_from_memory(arm: Arm) -> None:
     arm.set_root(Pose(np.array([5.0, 5.0, 5.0]), np.eye(3)))  # clear of the truss
     target = arm.tip_pose(np.full(7, 0.4))
-    first = arm.solutions(target, np.zeros(7), set(), answers=3)
+    first = arm.solutions(target, np.zeros(7), set(), starts=3, seed=5)
     first[0][:] = 9.0  # the caller's copy: the memory keeps its own
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(arm, "_solutions", lambda *a: pytest.fail("inverse kinematics again"))
-        again = arm.solutions(target, np.zeros(7), set(), answers=3)
+        again = arm.solutions(target, np.zeros(7), set(), starts=3, seed=5)
     assert np.abs(again[0]).max() < 9.0
     arm._memory.clear()
-    fresh = arm.solutions(target, np.zeros(7), set(), answers=3)
+    fresh = arm.solutions(target, np.zeros(7), set(), starts=3, seed=5)
     assert [q.tobytes() for q in again] == [q.tobytes() for q in fresh]
     # A search that failed is charged as it was, and not run again.
     planner = JointPlanner(arm)
