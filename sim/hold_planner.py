@@ -79,11 +79,14 @@ seeds 2 and 14), one at a time the first search solved 23 of 116 transfers and t
 to fifth 12 of 299: a step that fails its first search is mostly boxed in."""
 TOGETHER = 2
 """Searches' budget that one search towards several holds may spend."""
-BOXED_IN = 3
+BOXED_IN = 6
 """Failed joint-path searches from one backed-off start (over every step planned from it)
 after which it is taken as boxed in: steps from it take straight moves only. A hold whose
-every way out fails otherwise costs every step, shift and detour planned from it about 10 s
-to fail again."""
+every way out fails otherwise costs every step, shift and detour planned from it a step's
+searches to fail again. At three (set when a step searched for one hold at a time), the
+shifts and detours of generated tower 3 that came back to such a start were refused every
+search and the mission failed; at six it completes (38 of the benchmark's 40 generated
+missions, 37 at three)."""
 REVERSED_SIGNS = np.array([1.0, -1.0, 1.0, 1.0, 1.0, -1.0, 1.0])
 """Joints read from the other end: the yaw joints, whose axis the half turn between the
 grippers keeps, change sign."""
