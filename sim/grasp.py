@@ -29,6 +29,7 @@ from trusstouch.sim.gripper_description import GripperDescription
 from trusstouch.sim.holding import (
     RAMP_S,
     RAMP_TO,
+    RESETTLE_S,
     Carriage,
     HangLoad,
     HoldResult,
@@ -36,6 +37,7 @@ from trusstouch.sim.holding import (
     reference_load,
 )
 from trusstouch.sim.holding import SETTLE_S as HOLD_SETTLE_S
+from trusstouch.sim.holding import TIME_STEP_S as HOLD_STEP_S
 from trusstouch.skills.catalogue import Member
 from trusstouch.skills.errors import InputError
 from trusstouch.skills.sections import Section
@@ -355,17 +357,20 @@ class GraspWorld:
         axis_point, _ = pb.getBasePositionAndOrientation(member, physicsClientId=cl)
         friction = pb.getDynamicsInfo(member, -1, physicsClientId=cl)[1]
         pb.changeDynamics(member, -1, lateralFriction=friction * friction_scale, physicsClientId=cl)
+        pb.setPhysicsEngineParameter(fixedTimeStep=HOLD_STEP_S, physicsClientId=cl)
+        for _ in range(round(RESETTLE_S / HOLD_STEP_S)):
+            pb.stepSimulation(physicsClientId=cl)
         pb.removeConstraint(self.body.pin, physicsClientId=cl)
         carriage = Carriage(cl, palm, np.asarray(axis_point))
         try:
-            for _ in range(round(HOLD_SETTLE_S / TIME_STEP_S)):
+            for _ in range(round(HOLD_SETTLE_S / HOLD_STEP_S)):
                 pb.stepSimulation(physicsClientId=cl)
             z0, turn0 = self._palm_slide_turn()
             pads0, stroke0 = self._pad_forces(), self._stroke_mm()
             settle = (abs(z0) * 1000.0, abs(np.rad2deg(turn0)))
             margin, at_full = 0.0, settle  # until the load starts: how it settled
             pads1, stroke1 = pads0, stroke0  # the pads and encoder at the full load
-            n = round(RAMP_S / TIME_STEP_S)
+            n = round(RAMP_S / HOLD_STEP_S)
             if settle[1] <= limits.max_settle_deg:
                 for k in range(1, n + 1):
                     f = RAMP_TO * k / n
@@ -389,6 +394,7 @@ class GraspWorld:
                     margin = f
         finally:
             carriage.remove()
+            pb.setPhysicsEngineParameter(fixedTimeStep=TIME_STEP_S, physicsClientId=cl)
             pb.changeDynamics(member, -1, lateralFriction=friction, physicsClientId=cl)
             self.body = replace(self.body, pin=pin_palm(cl, palm))
         held = margin >= 1.0

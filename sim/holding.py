@@ -21,11 +21,23 @@ import pybullet as pb
 from numpy.typing import NDArray
 
 GRAVITY = 9.81
+TIME_STEP_S = 1.0 / 480.0
+"""The load test's time step, a quarter of the grasp's. At the grasp's 1/120 s the pads'
+soft contacts (about 145 Hz for a finger link on its pad) are not resolved: the palm, let
+go, rocks on them, and grasps that hold at 1/480 s and at 1/960 s slip at 1/120 s (on
+set 3, 46 % of the grasps held the reference load at 1/120 s, 87 % at 1/480 s and at
+1/960 s)."""
+RESETTLE_S = 0.03
+"""Before the wrist lets go, the grasp rests this long at the finer step, still pinned, so
+that its contacts first come to rest at that step (let go at once, the palm turns on the
+change of step, the more the finer the step)."""
 SETTLE_S = 0.05
 """The palm, let go unloaded, settles this long before the load is applied."""
-RAMP_S = 0.4
+RAMP_S = 0.1
 """The load rises from zero to ``RAMP_TO`` times the robot's over this time: slowly
-enough to be quasi-static (a grasp that cannot keep a load slides within a few steps)."""
+enough to be quasi-static (48 steps, several periods of the pads' contact) and short
+enough that the contact model's creep under a steady friction load, which real static
+friction does not have, does not decide the test (over 0.4 s, 5 % fewer grasps hold)."""
 RAMP_TO = 2.0
 """How far past the robot's load the test goes: the margin is measured up to twice it."""
 CARRIAGE_KG = 0.05

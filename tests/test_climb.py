@@ -220,16 +220,17 @@ def test_with_load_tests_the_robot_moves_only_onto_grasps_that_carried_it(
     def seen_both(c: SimClimber) -> bool:
         return len({r.held for r in c.loads}) == 2
 
+    slippery = ClimberFaults(slip=True, after_grasps=5)  # from the second member on
     result, climber, watch = _run(
-        world, catalogue, small_model, stop_when=seen_both, load_test=True
+        world, catalogue, small_model, slippery, stop_when=seen_both, load_test=True
     )
     try:
         assert watch.ticks >= result.ticks  # the climbing rule held on every tick
         assert climber.denied == 0
         held = [r.member for r in climber.loads if r.held]
         slipped = [r for r in climber.loads if not r.held]
-        assert held  # the robot (2 kg) hung on some holds of the test tower ...
-        assert slipped  # ... and others slipped under it, each before the old grasp opened
+        assert held  # the robot (2 kg) hung on the first holds of the test tower ...
+        assert slipped  # ... and slipped on the slippery ones, each before the old grasp opened
         # Every member the robot came to hang on had carried its load first (a hold that
         # carried it may still be left for the planned approach, and tested again).
         hung = [h.member for h in climber.holds[1:]]

@@ -394,18 +394,21 @@ def test_injected_faults(tower: Tower, world: GraspWorld, faults: ClimberFaults)
 
 
 HALF = RobotMass(arm_kg=0.6, gripper_kg=0.25, payload_kg=0.15)
-"""A robot the gripper carries on the test tower's first horizontal (at a hold the planner
-chooses for its load): 1.0 kg, where the robot's 2.0 kg slips at every hold there."""
+"""A robot the gripper carries on the test tower's first horizontal with room to spare: 1.0 kg,
+held to 1.6 times its load at the hold the planner chooses. The robot's own 2.0 kg is at the
+limit there (1.0), on a slippery member it slips (at 0.67), and at 4.0 kg the palm turns off
+the section as soon as the wrist lets go."""
+DOUBLE = RobotMass(arm_kg=2.4, gripper_kg=1.0, payload_kg=0.6)
 
 
 @pytest.mark.parametrize(
     ("robot", "faults", "holds"),
     [
-        (RobotMass(), None, False),
+        (DOUBLE, None, False),
         (HALF, None, True),
-        (HALF, ClimberFaults(slip=True), False),
+        (RobotMass(), ClimberFaults(slip=True), False),
     ],
-    ids=["the-robot-on-a-horizontal", "a-robot-of-half-the-mass", "a-slippery-member"],
+    ids=["a-robot-of-twice-the-mass", "a-robot-of-half-the-mass", "a-slippery-member"],
 )
 def test_a_new_grasp_is_secure_only_once_it_has_carried_the_load(
     tower: Tower, world: GraspWorld, robot: RobotMass, faults: ClimberFaults | None, holds: bool

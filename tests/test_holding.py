@@ -23,26 +23,33 @@ from trusstouch.skills.catalogue import Catalogue
 from trusstouch.skills.dataset import DatasetError, load_dataset
 
 
-def test_a_wrapped_tee_holds_and_a_square_tube_slides(
+def test_a_wrapped_tee_holds_an_angle_slides_and_a_tee_on_its_toes_turns(
     world: GraspWorld, catalogue: Catalogue
 ) -> None:
     load = reference_load()
     assert load.axial_n == pytest.approx(RobotMass().total_kg * 9.81)
     seed = np.random.SeedSequence([0, 11])
-    world.grasp(catalogue.member("T50x50x6"), 40.0, seed)
-    tee = world.load_test(load)
-    world.grasp(catalogue.member("SHS50x50x4"), 0.0, seed)
-    tube = world.load_test(load)
+    tee = catalogue.member("T50x50x6")
+    world.grasp(tee, 40.0, seed)
+    wrapped = world.load_test(load)
+    world.grasp(catalogue.member("L40x40x4"), 20.0, seed)
+    angle = world.load_test(load)
+    world.grasp(tee, 100.0, seed)
+    toes = world.load_test(load)
     limits = world.gripper.holding
-    assert tee.held
-    assert tee.margin >= 1.0
-    assert tee.reason.startswith("held")
-    assert tee.slip_mm <= limits.max_slip_mm
-    assert tee.rotation_deg <= limits.max_rotation_deg
-    assert not tube.held
-    assert tube.margin < 1.0
-    assert tube.reason.startswith("slipped at")
-    assert tube.slip_mm > limits.max_slip_mm or tube.rotation_deg > limits.max_rotation_deg
+    assert wrapped.held
+    assert wrapped.margin >= 1.0
+    assert wrapped.reason.startswith("held")
+    assert wrapped.slip_mm <= limits.max_slip_mm
+    assert wrapped.rotation_deg <= limits.max_rotation_deg
+    assert not angle.held
+    assert 0.0 < angle.margin < 1.0
+    assert angle.reason.startswith("slipped at")
+    assert angle.slip_mm > limits.max_slip_mm or angle.rotation_deg > limits.max_rotation_deg
+    assert not toes.held
+    assert toes.margin == 0.0  # never loaded
+    assert toes.settle_deg > limits.max_settle_deg
+    assert toes.reason.startswith("turned")
 
 
 def test_a_load_test_changes_no_reading_and_leaks_into_no_later_grasp(
