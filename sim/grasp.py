@@ -27,13 +27,12 @@ from trusstouch.sim.bodies import (
 from trusstouch.sim.fsr import FsrModel, FsrParams
 from trusstouch.sim.gripper_description import GripperDescription
 from trusstouch.sim.holding import (
-    RAMP_S,
-    RAMP_TO,
     RESETTLE_S,
     Carriage,
     HangLoad,
     HoldResult,
     RobotMass,
+    load_schedule,
     reference_load,
 )
 from trusstouch.sim.holding import SETTLE_S as HOLD_SETTLE_S
@@ -370,10 +369,8 @@ class GraspWorld:
             settle = (abs(z0) * 1000.0, abs(np.rad2deg(turn0)))
             margin, at_full = 0.0, settle  # until the load starts: how it settled
             pads1, stroke1 = pads0, stroke0  # the pads and encoder at the full load
-            n = round(RAMP_S / HOLD_STEP_S)
             if settle[1] <= limits.max_settle_deg:
-                for k in range(1, n + 1):
-                    f = RAMP_TO * k / n
+                for f, carried in load_schedule(HOLD_STEP_S):
                     where, _ = pb.getBasePositionAndOrientation(palm, physicsClientId=cl)
                     pb.applyExternalForce(
                         palm, -1, [0, 0, f * load.axial_n], where, pb.WORLD_FRAME,
@@ -391,7 +388,7 @@ class GraspWorld:
                         pads1, stroke1 = self._pad_forces(), self._stroke_mm()
                     if not within:
                         break
-                    margin = f
+                    margin = carried
         finally:
             carriage.remove()
             pb.setPhysicsEngineParameter(fixedTimeStep=TIME_STEP_S, physicsClientId=cl)

@@ -33,11 +33,15 @@ that its contacts first come to rest at that step (let go at once, the palm turn
 change of step, the more the finer the step)."""
 SETTLE_S = 0.05
 """The palm, let go unloaded, settles this long before the load is applied."""
-RAMP_S = 0.1
-"""The load rises from zero to ``RAMP_TO`` times the robot's over this time: slowly
-enough to be quasi-static (48 steps, several periods of the pads' contact) and short
-enough that the contact model's creep under a steady friction load, which real static
-friction does not have, does not decide the test (over 0.4 s, 5 % fewer grasps hold)."""
+RAMP_S = 0.05
+"""The load rises from zero to the robot's over this time, and on to ``RAMP_TO`` times it
+at the same rate: fast, because the contact model creeps under a steady friction load,
+which real static friction does not."""
+DWELL_S = 0.1
+"""At the robot's full load the ramp pauses this long, and a grasp holds only if it holds
+through the pause. Through a fast ramp the palm's own inertia carries part of the load (a
+grasp without friction reaches 0.6 of it on a 0.1 s ramp); through the pause it does not:
+the gripper's 0.58 kg, short of the reference load by 2 %, slides 3 mm in 0.1 s."""
 RAMP_TO = 2.0
 """How far past the robot's load the test goes: the margin is measured up to twice it."""
 CARRIAGE_KG = 0.05
@@ -124,6 +128,17 @@ class HoldResult:
     """The largest change of one pad's force meanwhile, over the summed force unloaded."""
     stroke_change_mm: float
     reason: str
+
+
+def load_schedule(step_s: float) -> list[tuple[float, float]]:
+    """The load test's load, step by step, as (fraction of the load applied, fraction held
+    once that step is within the limits): the ramp to the full load, the pause at it (held
+    only at its end: until then the grasp has held just short of the load), the ramp on."""
+    n = round(RAMP_S / step_s)
+    up = [(k / n, k / n) for k in range(1, n)]
+    dwell = [(1.0, (n - 1) / n)] * round(DWELL_S / step_s) + [(1.0, 1.0)]
+    on = [(1.0 + k / n, 1.0 + k / n) for k in range(1, round((RAMP_TO - 1.0) * n) + 1)]
+    return up + dwell + on
 
 
 class Carriage:

@@ -24,10 +24,11 @@ log = logging.getLogger(__name__)
 
 STEP_DEG = 30.0
 TEST_AXIAL_N = 20.0
-TEST_TORQUE_NM = 1.5
+TEST_TORQUE_NM = 5.0
 """Test loads: each is ramped to twice its value (``sim.holding.RAMP_TO``), so capacities
-are measured up to 40 N and 3 N m (about twice the robot's weight along a leg, and its
-torque about a horizontal at a 15 cm lever)."""
+are measured up to 40 N and 10 N m: about twice the robot's weight along a leg, and past
+its torque about a member it hangs from at a 0.37 m lever (7.2 N m about the default
+tower's third-level diagonals), which some AoAs of a profile carry and others do not."""
 
 
 @dataclass(frozen=True)
