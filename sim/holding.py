@@ -5,11 +5,12 @@ what the holding gripper carries when the robot hangs on it. Of that wrench only
 are carried by friction alone: the force along the member (the grasp slides) and the
 torque about the member's axis (it turns). The rest (pull-out, bending) is carried by the
 fingers' wrap and the palm, and is left to a carriage that lets the palm slide along and
-turn about the member axis only. The palm first settles unloaded (a soft grasp on an
-asymmetric section twists a little when the wrist lets go), then the load is ramped up,
-past the robot's to measure the margin, while the palm's slip and rotation from where it
+turn about the member axis only. The test runs at a finer time step than the grasp. The
+palm first settles unloaded (a soft grasp on an asymmetric section twists a little when
+the wrist lets go), then the load is ramped up to the robot's, held there for a moment and
+ramped on past it to measure the margin, while the palm's slip and rotation from where it
 settled, the pads and the encoder are watched. A grasp holds when slip and rotation stay
-under the gripper description's limits at the full load.
+under the gripper description's limits through the pause at the full load.
 """
 
 from __future__ import annotations
@@ -21,12 +22,12 @@ import pybullet as pb
 from numpy.typing import NDArray
 
 GRAVITY = 9.81
-TIME_STEP_S = 1.0 / 480.0
-"""The load test's time step, a quarter of the grasp's. At the grasp's 1/120 s the pads'
+TIME_STEP_S = 1.0 / 960.0
+"""The load test's time step, an eighth of the grasp's. At the grasp's 1/120 s the pads'
 soft contacts (about 145 Hz for a finger link on its pad) are not resolved: the palm, let
-go, rocks on them, and grasps that hold at 1/480 s and at 1/960 s slip at 1/120 s (on
-set 3, 46 % of the grasps held the reference load at 1/120 s, 87 % at 1/480 s and at
-1/960 s)."""
+go, rocks on them and slides under loads it carries at finer steps. Of 216 set-3 grasps,
+39 % held the reference load at 1/120 s, 63 % at 1/240 s, 80 % at 1/480 s, 87 % at 1/960 s
+and 87 % at 1/1920 s."""
 RESETTLE_S = 0.03
 """Before the wrist lets go, the grasp rests this long at the finer step, still pinned, so
 that its contacts first come to rest at that step (let go at once, the palm turns on the
@@ -41,7 +42,9 @@ DWELL_S = 0.1
 """At the robot's full load the ramp pauses this long, and a grasp holds only if it holds
 through the pause. Through a fast ramp the palm's own inertia carries part of the load (a
 grasp without friction reaches 0.6 of it on a 0.1 s ramp); through the pause it does not:
-the gripper's 0.58 kg, short of the reference load by 2 %, slides 3 mm in 0.1 s."""
+the gripper's 0.58 kg, short of the reference load by 2 %, slides 3 mm in 0.1 s. A longer
+pause loses grasps to the contact model's creep instead: over 0.3 s, 79 % of 216 set-3
+grasps held against 87 %, and half of those lost had carried twice the load on the ramp."""
 RAMP_TO = 2.0
 """How far past the robot's load the test goes: the margin is measured up to twice it."""
 CARRIAGE_KG = 0.05
@@ -117,6 +120,8 @@ class HoldResult:
 
     held: bool
     margin: float
+    """Where the ramp was when the grasp let go (just under 1: during the pause at the full
+    load). The fast ramp overstates it by the palm's inertia: without friction, about 0.6."""
     slip_mm: float
     rotation_deg: float
     settle_mm: float

@@ -3,6 +3,7 @@ the dataset columns it fills, and the rule-against-physics section of the realis
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -23,18 +24,18 @@ from trusstouch.skills.catalogue import Catalogue
 from trusstouch.skills.dataset import DatasetError, load_dataset
 
 
-def test_a_wrapped_tee_holds_an_angle_slides_and_a_tee_on_its_toes_turns(
+def test_a_wrapped_tee_holds_an_angle_slides_and_an_angle_on_its_toes_turns(
     world: GraspWorld, catalogue: Catalogue
 ) -> None:
     load = reference_load()
     assert load.axial_n == pytest.approx(RobotMass().total_kg * 9.81)
     seed = np.random.SeedSequence([0, 11])
-    tee = catalogue.member("T50x50x6")
-    world.grasp(tee, 40.0, seed)
+    world.grasp(catalogue.member("T50x50x6"), 40.0, seed)
     wrapped = world.load_test(load)
-    world.grasp(catalogue.member("L40x40x4"), 20.0, seed)
-    angle = world.load_test(load)
-    world.grasp(tee, 100.0, seed)
+    angle = catalogue.member("L40x40x4")
+    world.grasp(angle, 20.0, seed)
+    slides = world.load_test(load)
+    world.grasp(angle, 0.0, seed)
     toes = world.load_test(load)
     limits = world.gripper.holding
     assert wrapped.held
@@ -42,10 +43,10 @@ def test_a_wrapped_tee_holds_an_angle_slides_and_a_tee_on_its_toes_turns(
     assert wrapped.reason.startswith("held")
     assert wrapped.slip_mm <= limits.max_slip_mm
     assert wrapped.rotation_deg <= limits.max_rotation_deg
-    assert not angle.held
-    assert 0.0 < angle.margin < 1.0
-    assert angle.reason.startswith("slipped at")
-    assert angle.slip_mm > limits.max_slip_mm or angle.rotation_deg > limits.max_rotation_deg
+    assert not slides.held
+    assert 0.0 < slides.margin < 1.0
+    assert slides.reason.startswith("slipped at")
+    assert slides.slip_mm > limits.max_slip_mm or slides.rotation_deg > limits.max_rotation_deg
     assert not toes.held
     assert toes.margin == 0.0  # never loaded
     assert toes.settle_deg > limits.max_settle_deg
@@ -68,7 +69,8 @@ def test_collected_load_tests_and_the_holding_section(
 ) -> None:
     out = tmp_path / "loaded.parquet"
     settings = SimSettings(load_test=True, robot=RobotMass(payload_kg=0.5))
-    collect(catalogue, catalogue.target_set(1), gripper, out, grasps_per_aoa=2,
+    target = dataclasses.replace(catalogue.target_set(1), aoa_step_deg=30.0)  # load tests cost
+    collect(catalogue, target, gripper, out, grasps_per_aoa=2,
             settings=settings, workers=0, progress=False)  # fmt: skip
     ds = load_dataset(out)
     assert ds.load is not None
