@@ -19,7 +19,7 @@ from trusstouch.sim.gripper_description import (
     GripperDescriptionError,
     parse_gripper,
 )
-from trusstouch.sim.holding import RobotMass, reference_load
+from trusstouch.sim.holding import HangLoad, RobotMass, reference_load
 from trusstouch.skills.catalogue import Catalogue
 from trusstouch.skills.dataset import DatasetError, load_dataset
 
@@ -51,6 +51,21 @@ def test_a_wrapped_tee_holds_an_angle_slides_and_an_angle_on_its_toes_turns(
     assert toes.margin == 0.0  # never loaded
     assert toes.settle_deg > limits.max_settle_deg
     assert toes.reason.startswith("turned")
+
+
+def test_without_friction_a_grasp_holds_no_load_along_the_member(
+    world: GraspWorld, catalogue: Catalogue
+) -> None:
+    """Through the fast ramp alone the palm's inertia would carry part of the load; the
+    pause at the full load is what tells."""
+    load = HangLoad(-reference_load().axial_n, 0.0)
+    for member, aoa in (("T50x50x6", 40.0), ("IPE80", 0.0)):
+        world.grasp(catalogue.member(member), aoa, np.random.SeedSequence([1, 5]))
+        assert world.load_test(load).held  # on the member as it is ...
+        world.grasp(catalogue.member(member), aoa, np.random.SeedSequence([1, 5]))
+        slippery = world.load_test(load, friction_scale=0.01)
+        assert not slippery.held  # ... and not on one with a hundredth of its friction
+        assert slippery.margin < 1.0
 
 
 def test_a_load_test_changes_no_reading_and_leaks_into_no_later_grasp(
