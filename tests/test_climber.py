@@ -395,9 +395,8 @@ def test_injected_faults(tower: Tower, world: GraspWorld, faults: ClimberFaults)
 
 HALF = RobotMass(arm_kg=0.6, gripper_kg=0.25, payload_kg=0.15)
 """A robot the gripper carries on the test tower's first horizontal with room to spare: 1.0 kg,
-held to 1.6 times its load at the hold the planner chooses. The robot's own 2.0 kg is at the
-limit there (1.0), on a slippery member it slips (at 0.67), and at 4.0 kg the palm turns off
-the section as soon as the wrist lets go."""
+held to twice its load at the hold the planner chooses. There the robot's own 2.0 kg is held
+to 1.44 of it, slips on a slippery member (at 0.85), and 4.0 kg slips (at 0.88)."""
 DOUBLE = RobotMass(arm_kg=2.4, gripper_kg=1.0, payload_kg=0.6)
 
 
