@@ -418,11 +418,8 @@ class Arm:
         other, link by link and members in order: only those are measured. (The members'
         boxes are fixed; the links' are Bullet's, for the pose they were last set to.)"""
         cl = self.client
-        boxes = np.array([pb.getAABB(body, link, physicsClientId=cl) for link in links])
-        lo, hi = boxes[:, 0] - margin, boxes[:, 1] + margin
-        t = self.truss
-        near = np.all((lo[:, None] <= t.box_hi[None]) & (hi[:, None] >= t.box_lo[None]), axis=2)
-        return [(links[i], int(j)) for i, j in zip(*np.nonzero(near), strict=True)]
+        boxes = [pb.getAABB(body, link, physicsClientId=cl) for link in links]
+        return [(links[i], j) for i, j in self.truss.near(boxes, margin)]
 
     def _hits(self, q: Vec, allowed: set[tuple[int, int]]) -> str | None:
         self.set_joints(q)

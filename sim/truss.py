@@ -9,6 +9,7 @@ the legs change profile per level), ``h{lv}.{i}`` (the ring at level lv = 1..lev
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Literal, get_args
@@ -220,6 +221,10 @@ def quaternion(frame: NDArray[np.float64]) -> list[float]:
     return [float(x), float(y), float(z), float(w)]
 
 
+Box = tuple[Sequence[float], Sequence[float]]
+"""An axis-aligned box's lowest and highest corners, as Bullet gives them."""
+
+
 class TrussWorld:
     """The tower's members as static PyBullet bodies, for collision queries."""
 
@@ -251,6 +256,29 @@ class TrussWorld:
         self.box_lo = np.asarray([b[0] for b in boxes], dtype=np.float64).reshape(-1, 3)
         self.box_hi = np.asarray([b[1] for b in boxes], dtype=np.float64).reshape(-1, 3)
         """The members' bounding boxes (they never move), for the arm's broadphase."""
+        self._boxes = list(zip(self.box_lo.tolist(), self.box_hi.tolist(), strict=True))
+
+    def near(self, boxes: Sequence[Box], margin: float) -> list[tuple[int, int]]:
+        """The (box, member) pairs, box by box and members in order, whose bounding boxes
+        come within ``margin`` of each other. (In plain floats: a query has a few boxes,
+        and a few members come near them.)"""
+        lo = [(x - margin, y - margin, z - margin) for (x, y, z), _ in boxes]
+        hi = [(x + margin, y + margin, z + margin) for _, (x, y, z) in boxes]
+        around_lo = np.min(lo, axis=0)
+        around_hi = np.max(hi, axis=0)
+        few = np.flatnonzero(
+            np.all((around_lo <= self.box_hi) & (around_hi >= self.box_lo), axis=1)
+        ).tolist()
+        near = []
+        for i, (a, b) in enumerate(zip(lo, hi, strict=True)):
+            for j in few:
+                c, d = self._boxes[j]
+                if (
+                    a[0] <= d[0] and a[1] <= d[1] and a[2] <= d[2]
+                    and b[0] >= c[0] and b[1] >= c[1] and b[2] >= c[2]
+                ):  # fmt: skip
+                    near.append((i, j))
+        return near
 
     def close(self) -> None:
         pb.disconnect(physicsClientId=self.client)
