@@ -428,11 +428,9 @@ def _hold_securely(timeout_s: float) -> py_trees.behaviour.Behaviour:
     first = py_trees.composites.Sequence(
         "Secure under load", memory=True, children=[IsSecure(), TestLoad("Load test", timeout_s)]
     )
-    return py_trees.decorators.Retry(
-        "Hold securely",
-        py_trees.composites.Selector("Secure or regrasp", memory=True, children=[first, retry]),
-        num_failures=HOLD_ATTEMPTS,
-    )
+    # The grasp in hand is judged (and load-tested) once; each regrasp judges its own.
+    regrasps = py_trees.decorators.Retry("Regrasp until secure", retry, num_failures=HOLD_ATTEMPTS)
+    return py_trees.composites.Selector("Hold securely", memory=True, children=[first, regrasps])
 
 
 def _keep_planned_approach(timeout_s: float) -> py_trees.behaviour.Behaviour:

@@ -97,6 +97,8 @@ class LoadRecord:
     margin: float
     held: bool
     reason: str
+    grasp: int
+    """Which of the climb's grasps it tested (counted from 0)."""
 
 
 @dataclass(frozen=True)
@@ -154,7 +156,7 @@ class SimClimber:
         self._secure = [True, False]
         self._by_rule = [True, False]
         """Per end: whether its grasp is secure by the rule on its readings."""
-        self._grasped: list[tuple[Member, float, np.random.SeedSequence, bool] | None] = [
+        self._grasped: list[tuple[Member, float, np.random.SeedSequence, bool, int] | None] = [
             None,
             None,
         ]
@@ -171,7 +173,8 @@ class SimClimber:
         """The steps planned since the free gripper last moved, by what they were asked (see
         :meth:`plan_move`)."""
         self._tally: dict[Placement, tuple[int, int]] = {}
-        """Per hold: its grasps on this climb that were secure by the rule, and all of them."""
+        """Per hold: its grasps on this climb that were secure (by the rule, and under load
+        where the robot load-tests), and all of them."""
         self._planned: tuple[Placement, tuple[int, float] | None] | None = None
         """Where the free gripper's last move planned its hold, and the step a look-ahead
         found a way to from there (None when it found none: no reason to turn back)."""
@@ -293,12 +296,22 @@ class SimClimber:
             return []
         tm = self.tower.members[here.member]
 
-        def worse(shift: float) -> tuple[float, float, float]:
+        capacity = self.planner.capacity
+        load = None
+        if capacity is not None:
+            load = hang_load(self.arm.joint_positions(), self.robot, tm.start, tm.axis)
+
+        def worse(shift: float) -> tuple[float, float, float, float]:
             angle = float(wrap_aoa(here.angle_deg + shift))
             secure, grasps = self._tally.get(Placement(here.member, here.t, angle), (0, 0))
             rate = self.planner.rates.rate(tm.member, tm.section_aoa(angle))
             held = (PRIOR_GRASPS * rate + secure) / (PRIOR_GRASPS + grasps)
-            return -held, abs(shift), shift
+            # A robot that load-tests tries first the approaches whose grasps carry the
+            # load of its pose here (the profile's capacity), the least overloaded next.
+            use = 0.0
+            if capacity is not None and load is not None:
+                use = capacity.use(tm.member, tm.section_aoa(angle), load)
+            return max(use, 1.0), -held, abs(shift), shift
 
         return sorted(self.reachable_shifts(), key=worse)
 
@@ -436,6 +449,7 @@ class SimClimber:
         faulty = self.grasps >= self.faults.after_grasps
         silent = self.faults.silent and faulty
         slippery = self.faults.slip and faulty and self._load_test
+        index = self.grasps
         self.grasps += 1
 
         def closed() -> None:
@@ -446,7 +460,7 @@ class SimClimber:
             if not self._by_rule[end]:
                 self.planner.insecure.add(here)  # not chosen again: another hold may be
             self._secure[end] = self._by_rule[end] and not self._load_test
-            self._grasped[end] = (tm.member, aoa, seed, slippery)
+            self._grasped[end] = (tm.member, aoa, seed, slippery, index)
 
         def opened() -> None:
             self._let_go(end)
@@ -472,7 +486,7 @@ class SimClimber:
             return TimedRequest(self.clock, now, error="the free gripper holds no member")
         if not self._by_rule[free]:
             return TimedRequest(self.clock, now, error="not secure by its readings: no load test")
-        member, aoa, seed, slippery = grasped
+        member, aoa, seed, slippery, index = grasped
         tm = self.tower.members[self._at(free).member]
         load = hang_load(self.arm.joint_positions(), self.robot, tm.start, tm.axis)
         self.world.grasp(member, aoa, seed)  # the same grasp again: the world keeps only the last
@@ -489,11 +503,16 @@ class SimClimber:
         self.loads.append(
             LoadRecord(
                 tm.name, member.id, aoa, load.axial_n, load.torque_nm, result.margin,
-                failed is None, why,
+                failed is None, why, index,
             )
         )  # fmt: skip
         log.info("load test on %s: %s", tm.name, why)
         stages = LOAD_STAGES.index(failed) + 1 if failed is not None else len(LOAD_STAGES)
+        if failed is not None:  # secure by its readings, not under load: not again here
+            here = self._at(free)
+            secure, grasps = self._tally.get(here, (1, 1))
+            self._tally[here] = (secure - 1, grasps)
+            self.planner.insecure.add(here)
 
         def carried_all() -> None:
             self._secure[free] = True

@@ -66,9 +66,11 @@ class Climber(Protocol):
 
     def hold_turns(self) -> list[float]:
         """The reachable rotations (``reachable_shifts``), best first for another try at a
-        secure grasp: by how often a grasp at that approach is secure, the robot's own
-        measure for the member's profile updated with the grasps made at that very hold on
-        this climb, then the smaller turn."""
+        secure grasp: on a robot that load-tests, first those whose grasps carry the load
+        of its pose there (its measure of the profile's capacity); then by how often a
+        grasp at that approach is secure, the robot's own measure for the member's profile
+        updated with the grasps made at that very hold on this climb (a grasp that slipped
+        under load counts as not secure), then the smaller turn."""
         ...
 
     def planned_turn(self) -> float | None:

@@ -235,6 +235,10 @@ def test_with_load_tests_the_robot_moves_only_onto_grasps_that_carried_it(
         # carried it may still be left for the planned approach, and tested again).
         hung = [h.member for h in climber.holds[1:]]
         assert all(hung.count(m) <= held.count(m) for m in hung)
+        # A grasp that slipped is let go and another made: none is tested twice.
+        failed = [r.grasp for r in slipped]
+        assert len(set(failed)) == len(failed)
+        assert [r.grasp for r in climber.loads] == sorted(r.grasp for r in climber.loads)
         assert climber.state.holding[climber.root]
         if result.status == "FAILURE":
             assert result.reason.startswith("not secure:"), result.reason

@@ -444,6 +444,21 @@ def test_a_new_grasp_is_secure_only_once_it_has_carried_the_load(
             assert clock.now - started == pytest.approx(stages * 1.0, abs=0.06)
             assert not c.state.secure[free]
             assert c.state.holding[root]  # the old grasp still carries the robot
+            # Not chosen again, and the next tries go first to approaches that carry the
+            # pose's load by the profile's measured capacity.
+            here = c.at[free]
+            assert here is not None and here in c.planner.insecure
+            tm = tower.members[here.member]
+            capacity = c.planner.capacity
+            assert capacity is not None
+            load = hang_load(c.arm.joint_positions(), robot, tm.start, tm.axis)
+            turns = c.hold_turns()
+            assert turns
+            fits = [
+                capacity.use(tm.member, tm.section_aoa(here.angle_deg + t), load) <= 1.0
+                for t in turns
+            ]
+            assert fits == sorted(fits, reverse=True)
     finally:
         c.close()
 
