@@ -447,7 +447,8 @@ def test_a_new_grasp_is_secure_only_once_it_has_carried_the_load(
             # Not chosen again, and the next tries go first to approaches that carry the
             # pose's load by the profile's measured capacity.
             here = c.at[free]
-            assert here is not None and here in c.planner.insecure
+            assert here is not None
+            assert here in c.planner.insecure
             tm = tower.members[here.member]
             capacity = c.planner.capacity
             assert capacity is not None
