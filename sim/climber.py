@@ -33,7 +33,7 @@ from trusstouch.sim.hold_planner import (
     PlanFailure,
     Ring,
 )
-from trusstouch.sim.holding import RobotMass, hang_load
+from trusstouch.sim.holding import HangLoad, RobotMass, hang_load
 from trusstouch.sim.load_capacity import LoadCapacity
 from trusstouch.sim.secure_rates import SecureRates
 from trusstouch.sim.sim_gripper import RELEASE_S
@@ -297,9 +297,7 @@ class SimClimber:
         tm = self.tower.members[here.member]
 
         capacity = self.planner.capacity
-        load = None
-        if capacity is not None:
-            load = hang_load(self.arm.joint_positions(), self.robot, tm.start, tm.axis)
+        load = None if capacity is None else self._hang_load(tm)
 
         def worse(shift: float) -> tuple[float, float, float, float]:
             angle = float(wrap_aoa(here.angle_deg + shift))
@@ -488,7 +486,7 @@ class SimClimber:
             return TimedRequest(self.clock, now, error="not secure by its readings: no load test")
         member, aoa, seed, slippery, index = grasped
         tm = self.tower.members[self._at(free).member]
-        load = hang_load(self.arm.joint_positions(), self.robot, tm.start, tm.axis)
+        load = self._hang_load(tm)
         self.world.grasp(member, aoa, seed)  # the same grasp again: the world keeps only the last
         result = self.world.load_test(load, SLIP_FRICTION if slippery else 1.0)
         failed = next((f for f in LOAD_STAGES if result.margin < f), None)
@@ -510,7 +508,7 @@ class SimClimber:
         stages = LOAD_STAGES.index(failed) + 1 if failed is not None else len(LOAD_STAGES)
         if failed is not None:  # secure by its readings, not under load: not again here
             here = self._at(free)
-            secure, grasps = self._tally.get(here, (1, 1))
+            secure, grasps = self._tally[here]  # counted secure by the rule when it closed
             self._tally[here] = (secure - 1, grasps)
             self.planner.insecure.add(here)
 
@@ -521,6 +519,10 @@ class SimClimber:
         if failed is not None:
             return TimedRequest(self.clock, done_at, error=why)
         return TimedRequest(self.clock, done_at, on_done=carried_all)
+
+    def _hang_load(self, tm: TrussMember) -> HangLoad:
+        """What a grasp on ``tm`` carries once the robot, as it is posed, hangs on it."""
+        return hang_load(self.arm.joint_positions(), self.robot, tm.start, tm.axis)
 
     def _inject(self, obs: Observation) -> Observation:
         f = self.faults
