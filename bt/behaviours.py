@@ -10,7 +10,6 @@ from __future__ import annotations
 import abc
 import time
 from collections.abc import Callable
-from dataclasses import replace
 from typing import Any
 
 import py_trees
@@ -140,12 +139,7 @@ class Rotate(GripperAction):
 
 class StartRecognition(RecogniseBeamLeaf):
     """Begin a recognition with a fresh belief. ``setup(model=...)`` (a loaded model) or the
-    ``model_path`` parameter gives the model; the recogniser goes to ``recogniser``.
-
-    A mission's recognition stops on the member alone unless ``check_pose``: the climb
-    checks the member against the map, and each further grasp for the AoA turns the gripper
-    away from where the plan left the arm (with the check, 35 of 40 generated tower missions
-    completed against 38 of 40)."""
+    ``model_path`` parameter gives the model; the recogniser goes to ``recogniser``."""
 
     def __init__(
         self,
@@ -156,10 +150,8 @@ class StartRecognition(RecogniseBeamLeaf):
         confidence: float = 0.99,
         budget: int = 8,
         seed: int = 0,
-        check_pose: bool = False,
     ) -> None:
         super().__init__(name, namespace)
-        self.check_pose = check_pose
         self.bb.register_key("recogniser", access=Access.WRITE)
         self.bb.register_key("observation", access=Access.WRITE)
         self.model_path = model_path
@@ -171,9 +163,8 @@ class StartRecognition(RecogniseBeamLeaf):
             if self.model_path is None:
                 raise KeyError(f"{self.name}: setup() needs model=... or a model_path")
             model = TactileModel.load(self.model_path)
-        sensor = SensorModel.of(model)
         self.bb.recogniser = Recogniser(
-            sensor if self.check_pose else replace(sensor, orbits=None),
+            SensorModel.of(model),
             make_policy(self.policy),
             confidence=self.confidence,
             budget=self.budget,

@@ -10,7 +10,6 @@ import py_trees
 import pytest
 from py_trees.common import Access, Status
 
-from trusstouch.bt.behaviours import StartRecognition
 from trusstouch.bt.recognise_beam import create_recognise_beam_subtree
 from trusstouch.bt.scripted_gripper import NEVER, ScriptedGripper, Step
 from trusstouch.sim.grasp import GraspWorld
@@ -147,14 +146,3 @@ def test_a_member_the_model_does_not_know_can_end_unknown(
     assert str(out["failure"]).startswith("unknown member: 8 grasps fit no member the model knows")
     assert model.evidence_floor is not None
     assert f"below {model.evidence_floor:.2f}" in out["failure"]
-
-
-def test_a_missions_recognition_checks_the_aoa_only_when_asked(model: TactileModel) -> None:
-    """The climb checks the member against the map: by default its recognition stops on the
-    member alone (the model knows the symmetry, the recogniser is not given it)."""
-    assert model.training["symmetry_order"] is not None
-    for check in (False, True):
-        py_trees.blackboard.Blackboard.clear()
-        start = StartRecognition(check_pose=check)
-        start.setup(model=model)
-        assert (start.bb.recogniser.sensor.orbits is not None) is check
