@@ -25,11 +25,11 @@ from trusstouch.skills.sensor_model import SensorModel
 from trusstouch.skills.tactile import Observation
 
 TOP_VOTES = 5
-POSE_CONFIDENCE = 0.9
+POSE_CONFIDENCE = 0.95
 """The AoA's pose probability a confident stop needs, given the member. Closed loop over set
-3's 324 starts, models of 40 grasps a pair, dataset seeds 0-4: without the check 98.5 % of
-the recognitions name the right member and AoA, in 2.00 grasps; at 0.9, 99.6 % (99.4 % at
-the worst seed) in 2.04; at 0.95, 99.8 % in 2.08 (the member is right in all)."""
+3's 324 starts, models of 40 grasps a pair, dataset seeds 0-4: without the check 97.3 % of
+the recognitions name the right member and AoA, in 1.84 grasps; at 0.9, 99.3 % in 1.90; at
+0.95, 99.6 % in 1.96; at 0.98, 99.8 % in 2.05 (the member is right in all)."""
 
 
 @dataclass(frozen=True)
