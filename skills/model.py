@@ -320,7 +320,7 @@ def evidence_floor(
                 at = rows.get(index.get((member, round(aoa)), -1))
                 if at is None or len(at) == 0:
                     break
-                evidence.append(belief.update(sensor.grid_likelihood(votes[rng.choice(at)])))
+                evidence.append(sensor.update(belief, votes[rng.choice(at)]))
                 if belief.member_marginal().max() >= confidence:
                     break
                 belief.predict(90.0)
@@ -554,10 +554,9 @@ def open_set_replays(
     through a whole forest, as a recognition meets them (out-of-bag votes, from about a
     third of the trees, would make known members look less familiar than they are). The
     inner forests' votes are read with the ``calibration`` (vote power and floor) of the
-    model the test is for, so that the evidence is on that model's scale, and know the
-    members' ``symmetry`` as it does, so that they turn between grasps as its recogniser
-    will (info_gain weighs the poses). The members are left out in parallel, ``n_jobs`` at
-    a time."""
+    model the test is for, and know the members' ``symmetry`` as it does, so that the
+    evidence is on that model's scale. The members are
+    left out in parallel, ``n_jobs`` at a time."""
     X = ds.features(encoder=use_encoder)
     tasks = (
         delayed(_left_out_replays)(

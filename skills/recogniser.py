@@ -27,9 +27,9 @@ from trusstouch.skills.tactile import Observation
 TOP_VOTES = 5
 POSE_CONFIDENCE = 0.95
 """The AoA's pose probability a confident stop needs, given the member. Closed loop over set
-3's 324 starts, models of 40 grasps a pair, dataset seeds 0-4: without the check 97.3 % of
-the recognitions name the right member and AoA, in 1.84 grasps; at 0.9, 99.3 % in 1.90; at
-0.95, 99.6 % in 1.96; at 0.98, 99.8 % in 2.05 (the member is right in all)."""
+3's 324 starts (a model of 40 grasps a pair, two seeds): without the check 98.3 % of the
+recognitions name the right member and AoA in 2.00 grasps; at 0.8, 98.9 % in 2.03; at 0.9,
+99.4 % in 2.07; at 0.99, 99.5 % at 3.1 (10 grasps a pair)."""
 
 
 @dataclass(frozen=True)
@@ -211,7 +211,7 @@ class Recogniser:
         shift = self._pending
         if self._history:
             belief.predict(shift)
-        evidence = belief.update(self.sensor.grid_likelihood(votes, x))
+        evidence = self.sensor.update(belief, votes, x)
         self._evidence.append(evidence)
         open_set = self._open_set()
         if open_set is not None:
