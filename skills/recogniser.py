@@ -73,10 +73,8 @@ class RecognitionResult:
     test, the floor alone, at any stop), whatever the belief's best member. A recognition
     stops ``confident`` only when the best member's posterior times the probability that
     the member is known reaches the threshold, so doubt about the member set costs grasps,
-    not a confident answer; and, before the last grasp of the budget, only when the AoA's
-    pose (up to the member's symmetry) is at least as probable as the recogniser's
-    ``pose_confidence``, given the member: doubt about the AoA costs grasps, not the
-    answer (:attr:`pose` says how sure the AoA is)."""
+    not a confident answer; and only when the AoA's pose (up to the member's symmetry) is
+    at least as probable as the recogniser's ``pose_confidence``, given the member."""
     history: tuple[GraspStep, ...]
     evidence: float = 0.0
     """The mean log-evidence per grasp: how well the belief predicted each grasp."""
@@ -224,7 +222,7 @@ class Recogniser:
         decision_shift: float | None = None
         scores: dict[float, float] = {}
         last = len(self._history) + 1 >= self.budget
-        if conf >= self.confidence and (pose >= self.pose_confidence or last):
+        if conf >= self.confidence and pose >= self.pose_confidence:
             self._reason = "confident"
         elif last:
             self._reason = "unknown" if open_set is not None and known < 0.5 else "budget"

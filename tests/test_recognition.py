@@ -212,10 +212,6 @@ def test_the_recogniser_stops_only_once_the_aoa_is_certain_too(synthetic: Tactil
     assert checked.result.aoa_deg == turned
     assert checked.result.pose >= 0.9
     assert recogniser({"A": 1, "B": 1}, pose_confidence=0.0).done
-    last = recogniser({"A": 1, "B": 1}, budget=1)  # the budget's last grasp: the member stands
-    assert last.done
-    assert last.result.reason == "confident"
-    assert last.result.pose < 0.2
     with pytest.raises(InputError, match="pose confidence"):
         Recogniser(SensorModel.of(model, aoa_step_deg=30), InfoGainPolicy(), pose_confidence=1)
 
