@@ -320,7 +320,7 @@ def evidence_floor(
                 at = rows.get(index.get((member, round(aoa)), -1))
                 if at is None or len(at) == 0:
                     break
-                evidence.append(sensor.update(belief, votes[rng.choice(at)]))
+                evidence.append(belief.update(sensor.grid_likelihood(votes[rng.choice(at)])))
                 if belief.member_marginal().max() >= confidence:
                     break
                 belief.predict(90.0)
@@ -480,8 +480,7 @@ def train_model(
         raise InputError(f"the forest needs at least one tree, got {n_trees}")
     parts = [data] if isinstance(data, Dataset) else list(data)
     ds = combine(parts)
-    symmetry = symmetry_orders(ds, catalogue)
-    model, oob, y = _fit(ds, n_trees, use_encoder, seed, n_jobs, symmetry=symmetry)
+    model, oob, y = _fit(ds, n_trees, use_encoder, seed, n_jobs)
     meta = ds.meta
     model = replace(
         model,
@@ -501,7 +500,7 @@ def train_model(
                 for d in parts
             ],
             "grasps": len(ds),
-            "symmetry_order": symmetry,
+            "symmetry_order": symmetry_orders(ds, catalogue),
             "n_trees": n_trees,
             "random_state": seed,
             "versions": meta.versions,
@@ -513,7 +512,7 @@ def train_model(
     if not open_set or len(np.unique(ds.member)) < 3 or np.all(ds.grasp % 2 == 0):
         return model
     calibration = (model.vote_power, model.vote_floor)
-    known, unknown = open_set_replays(ds, n_trees, use_encoder, seed, n_jobs, calibration, symmetry)
+    known, unknown = open_set_replays(ds, n_trees, use_encoder, seed, n_jobs, calibration)
     log.info("open-set test fitted on %d known, %d unknown replays", len(known), len(unknown))
     return replace(model, open_set=fit_open_set(known, unknown))
 
@@ -545,7 +544,6 @@ def open_set_replays(
     seed: int,
     n_jobs: int,
     calibration: tuple[float, float],
-    symmetry: dict[str, int | None] | None = None,
 ) -> tuple[list[list[float]], list[list[float]]]:
     """Held-out evidence for the open-set test: for each member in turn, a forest trained
     on half the grasps of the others (even or odd grasp numbers, alternately) replays
@@ -554,14 +552,11 @@ def open_set_replays(
     through a whole forest, as a recognition meets them (out-of-bag votes, from about a
     third of the trees, would make known members look less familiar than they are). The
     inner forests' votes are read with the ``calibration`` (vote power and floor) of the
-    model the test is for, and know the members' ``symmetry`` as it does, so that the
-    evidence is on that model's scale. The members are
+    model the test is for, so that the evidence is on that model's scale. The members are
     left out in parallel, ``n_jobs`` at a time."""
     X = ds.features(encoder=use_encoder)
     tasks = (
-        delayed(_left_out_replays)(
-            ds, X, str(m), i, n_trees, use_encoder, seed, calibration, symmetry
-        )
+        delayed(_left_out_replays)(ds, X, str(m), i, n_trees, use_encoder, seed, calibration)
         for i, m in enumerate(np.unique(ds.member))
     )
     known: list[list[float]] = []
@@ -581,7 +576,6 @@ def _left_out_replays(
     use_encoder: bool,
     seed: int,
     calibration: tuple[float, float],
-    symmetry: dict[str, int | None] | None,
 ) -> tuple[list[list[float]], list[list[float]]]:
     """The known and unknown replays of :func:`open_set_replays` without ``member`` (the
     ``i``-th), from a forest trained on one half of the other members' grasps (``X``: the
@@ -590,7 +584,7 @@ def _left_out_replays(
     half = ds.grasp % 2
     others = ds.member != member
     train = ds.subset(others & (half == i % 2))
-    inner, _, _ = _fit(train, n_trees, use_encoder, seed, 1, calibration, symmetry)
+    inner, _, _ = _fit(train, n_trees, use_encoder, seed, n_jobs=1, calibration=calibration)
     out: tuple[list[list[float]], list[list[float]]] = ([], [])
     for rows, repeats, replays in ((others & (half != i % 2), 1, out[0]), (~others, 2, out[1])):
         votes = inner.forest.predict_proba(X[rows])
@@ -607,7 +601,6 @@ def _fit(
     seed: int,
     n_jobs: int,
     calibration: tuple[float, float] | None = None,
-    symmetry: dict[str, int | None] | None = None,
 ) -> tuple[TactileModel, NDArray[np.float64], NDArray[np.int64]]:
     """The forest, class statistics and vote calibration (fitted, or ``calibration``'s
     vote power and floor) of ``ds``; its out-of-bag votes and the class index of every
@@ -640,6 +633,6 @@ def _fit(
         confusion=confusion,
         vote_power=power,
         vote_floor=floor,
-        training={"aoa_step_deg": ds.meta.aoa_step_deg, "symmetry_order": symmetry},
+        training={"aoa_step_deg": ds.meta.aoa_step_deg},
     )
     return model, oob, y

@@ -25,7 +25,7 @@ from trusstouch.skills.sensor_model import SensorModel
 from trusstouch.skills.tactile import Observation
 
 TOP_VOTES = 5
-POSE_CONFIDENCE = 0.95
+POSE_CONFIDENCE = 0.9
 """The AoA's pose probability a confident stop needs, given the member. Closed loop over set
 3's 324 starts (a model of 40 grasps a pair, two seeds): without the check 98.3 % of the
 recognitions name the right member and AoA in 2.00 grasps; at 0.8, 98.9 % in 2.03; at 0.9,
@@ -209,7 +209,7 @@ class Recogniser:
         shift = self._pending
         if self._history:
             belief.predict(shift)
-        evidence = self.sensor.update(belief, votes, x)
+        evidence = belief.update(self.sensor.grid_likelihood(votes, x))
         self._evidence.append(evidence)
         open_set = self._open_set()
         if open_set is not None:

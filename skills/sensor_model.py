@@ -64,8 +64,6 @@ class SensorModel:
     """CSR rows (indptr, outcome, probability) per flattened grid cell: the confusion row
     blurred by the rotation kernel, i.e. what the forest votes for most after a commanded
     rotation meant to land on that cell. Sparse: a class has few out-of-bag outcomes."""
-    class_pose: NDArray[np.intp] | None = field(init=False, repr=False)
-    """The pose (:attr:`orbits`) of every class of the model."""
 
     def __post_init__(self) -> None:
         conf = self.grid_confusion()
@@ -76,11 +74,6 @@ class SensorModel:
         rows, cols = np.nonzero(dense)
         indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=len(dense)))])
         self.planning = (indptr.astype(np.int64), cols.astype(np.int32), dense[rows, cols])
-        self.class_pose = None
-        if self.orbits is not None:
-            self.class_pose = np.zeros(len(self.model.classes), dtype=np.intp)
-            has = self.grid_class >= 0
-            self.class_pose[self.grid_class[has]] = self.orbits[has]
 
     @classmethod
     def of(
@@ -98,26 +91,6 @@ class SensorModel:
         orders = model.training.get("symmetry_order")
         orbits = None if orders is None else pose_orbits(members, aoas, orders)
         return cls(model, members, aoas, grid, likelihood, orbits)
-
-    def update(
-        self, belief: Belief, votes: NDArray[np.float64], x: NDArray[np.float64] | None = None
-    ) -> float:
-        """Bayes' rule on ``belief`` with one grasp's votes (and inputs ``x``); the grasp's
-        log-evidence, how well the belief predicted it. For a model that knows its members'
-        symmetry the evidence is that of the votes for each pose, summed over its classes:
-        the forest splits a pose's votes among its symmetric AoAs at random, so class by
-        class a symmetric member's grasps would look less familiar than an asymmetric
-        one's, by the order of its symmetry (the open-set test weighs this evidence)."""
-        lik = self.grid_likelihood(votes, x)
-        if self.orbits is None or self.class_pose is None or self.likelihood != "votes":
-            return belief.update(lik)
-        n = int(self.orbits.max()) + 1
-        pooled = np.bincount(self.class_pose, weights=votes, minlength=n)
-        pose_lik = (pooled + self.model.vote_floor) ** self.model.vote_power
-        prior = np.bincount(self.orbits.ravel(), weights=belief.p.ravel(), minlength=n)
-        evidence = float((prior * pose_lik).sum())
-        belief.update(lik)
-        return float(np.log(evidence))
 
     def pose_probability(self, belief: Belief) -> float:
         """The probability of the belief's best member in its best AoA's pose, given that
