@@ -24,7 +24,6 @@ from joblib import Parallel, delayed
 from numpy.typing import NDArray
 from sklearn.ensemble import RandomForestClassifier
 
-from trusstouch.skills.catalogue import Catalogue, load_catalogue
 from trusstouch.skills.dataset import LABEL_SEPARATOR, Dataset, DatasetMeta, combine
 from trusstouch.skills.errors import InputError
 from trusstouch.skills.files import atomic_path
@@ -466,14 +465,11 @@ def train_model(
     seed: int = 0,
     n_jobs: int = -1,
     open_set: bool = True,
-    catalogue: Catalogue | None = None,
 ) -> TactileModel:
     """Fit the recogniser's model on every grasp of ``data`` (labels: member@AoA): one
     dataset, or several of one gripper and catalogue (real and simulated, say), each
-    recorded in the model's training metadata, with each member's symmetry order from
-    ``catalogue`` (default: the packaged one, if the data was made with it), which tells
-    the recogniser which AoAs are one pose. With ``open_set`` (and three members or more,
-    two grasps a pair or more) it also fits the open-set test (:class:`OpenSet`,
+    recorded in the model's training metadata. With ``open_set`` (and three members or
+    more, two grasps a pair or more) it also fits the open-set test (:class:`OpenSet`,
     :func:`open_set_replays`), training one more forest, on half the grasps, without each
     member in turn."""
     if n_trees < 1:
@@ -500,7 +496,6 @@ def train_model(
                 for d in parts
             ],
             "grasps": len(ds),
-            "symmetry_order": symmetry_orders(ds, catalogue),
             "n_trees": n_trees,
             "random_state": seed,
             "versions": meta.versions,
@@ -515,26 +510,6 @@ def train_model(
     known, unknown = open_set_replays(ds, n_trees, use_encoder, seed, n_jobs, calibration)
     log.info("open-set test fitted on %d known, %d unknown replays", len(known), len(unknown))
     return replace(model, open_set=fit_open_set(known, unknown))
-
-
-def symmetry_orders(ds: Dataset, catalogue: Catalogue | None) -> dict[str, int | None] | None:
-    """Each member's rotational symmetry order (None: a circle), from the catalogue the
-    data was made with; None when that catalogue is not at hand (``catalogue`` is not it,
-    or, without one, the packaged one is not)."""
-    cat = catalogue or load_catalogue()
-    if cat.sha256 != ds.meta.catalogue["sha256"]:
-        if catalogue is not None:
-            raise InputError(
-                f"the catalogue {catalogue.id} is not the one the data was made with "
-                f"({ds.meta.catalogue['id']})"
-            )
-        log.warning(
-            "the data's catalogue %s is not the packaged one: no symmetry recorded, so the "
-            "recogniser cannot check its AoA",
-            ds.meta.catalogue["id"],
-        )
-        return None
-    return {str(m): cat.member(str(m)).family.symmetry_order for m in np.unique(ds.member)}
 
 
 def open_set_replays(

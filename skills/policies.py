@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -63,20 +63,6 @@ def _best(shifts: Sequence[float], scores: NDArray[np.float64]) -> Decision:
     return Decision(
         float(shifts[order[0]]), {float(s): float(v) for s, v in zip(shifts, scores, strict=True)}
     )
-
-
-def recognised(
-    sensor: SensorModel, member: NDArray[np.intp], aoa: NDArray[np.intp]
-) -> NDArray[np.intp]:
-    """What a recognition must tell apart, for grid cells (member and AoA indices): the
-    member and its pose, if the model knows the members' symmetry (the recogniser stops on
-    both), else the member alone."""
-    return member if sensor.orbits is None else sensor.orbits[member, aoa]
-
-
-def _entropy(p: NDArray[Any]) -> float:
-    q = p[p > 0]
-    return float(-(q * np.log2(q)).sum())
 
 
 def _xlogx_per_row(x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -185,11 +171,10 @@ class ThesisPolicy:
 
 @dataclass
 class InfoGainPolicy(_Stateless):
-    """Maximise the expected drop in the entropy of the member and its pose over the next
-    grasp (:func:`recognised`). The observation model is the forest's out-of-bag confusion
-    (which class it votes for at each pair), so the expectation is exact over the model's
-    outcomes, with no simulation. For speed only the ``max_cells`` most probable pairs
-    (above ``prune_below`` of the best) are carried."""
+    """Maximise the expected drop in member entropy over the next grasp. The observation
+    model is the forest's out-of-bag confusion (which class it votes for at each pair), so
+    the expectation is exact over the model's outcomes, with no simulation. For speed only
+    the ``max_cells`` most probable pairs (above ``prune_below`` of the best) are carried."""
 
     max_cells: int = 24
     prune_below: float = 1e-3
@@ -198,8 +183,7 @@ class InfoGainPolicy(_Stateless):
     def expected_entropy(
         self, belief: Belief, sensor: SensorModel, steps: NDArray[np.intp]
     ) -> NDArray[np.float64]:
-        """Expected entropy (bits) of what is recognised (:func:`recognised`) after a grasp
-        at each shift (in grid steps)."""
+        """Expected member entropy (bits) after a grasp at each shift (in grid steps)."""
         flat = belief.p.ravel()
         order = np.argsort(-flat)[: self.max_cells]
         keep = order[flat[order] >= self.prune_below * flat[order[0]]]
@@ -214,7 +198,7 @@ class InfoGainPolicy(_Stateless):
         src = np.repeat(np.arange(len(cells)), length)  # which (shift, cell) an entry is for
         nz = np.repeat(start - np.concatenate([[0], np.cumsum(length)[:-1]]), length)
         nz += np.arange(len(src))
-        members, group = np.unique(recognised(sensor, m, a), return_inverse=True)
+        members, group = np.unique(m, return_inverse=True)
         out = outcome[nz]
         present = np.zeros(sensor.model.confusion.shape[1], dtype=bool)
         present[out] = True  # keep only the outcomes that can occur
@@ -237,9 +221,7 @@ class InfoGainPolicy(_Stateless):
         rng: np.random.Generator,
     ) -> Decision:
         steps = np.array([belief.shift_steps(s) for s in shifts], dtype=np.intp)
-        m, a = np.indices(belief.p.shape)
-        now = _entropy(np.bincount(recognised(sensor, m.ravel(), a.ravel()), belief.p.ravel()))
-        gain = now - self.expected_entropy(belief, sensor, steps)
+        gain = belief.member_entropy() - self.expected_entropy(belief, sensor, steps)
         return _best(shifts, gain)
 
 

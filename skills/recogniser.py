@@ -25,11 +25,6 @@ from trusstouch.skills.sensor_model import SensorModel
 from trusstouch.skills.tactile import Observation
 
 TOP_VOTES = 5
-POSE_CONFIDENCE = 0.9
-"""The AoA's pose probability a confident stop needs, given the member. Closed loop over set
-3's 324 starts (a model of 40 grasps a pair, two seeds): without the check 98.3 % of the
-recognitions name the right member and AoA in 2.00 grasps; at 0.8, 98.9 % in 2.03; at 0.9,
-99.4 % in 2.07; at 0.99, 99.5 % at 3.1 (10 grasps a pair)."""
 
 
 @dataclass(frozen=True)
@@ -52,9 +47,6 @@ class GraspStep:
     known: float = 1.0
     """The probability that the member is one the model knows (the open-set test; 1 for a
     model without one)."""
-    pose: float = 1.0
-    """The probability that the best member is in its best AoA's pose (up to its symmetry),
-    given that member (1 for a model that records no symmetry)."""
 
 
 @dataclass(frozen=True)
@@ -73,15 +65,12 @@ class RecognitionResult:
     test, the floor alone, at any stop), whatever the belief's best member. A recognition
     stops ``confident`` only when the best member's posterior times the probability that
     the member is known reaches the threshold, so doubt about the member set costs grasps,
-    not a confident answer; and only when the AoA's pose (up to the member's symmetry) is
-    at least as probable as the recogniser's ``pose_confidence``, given the member."""
+    not a confident answer."""
     history: tuple[GraspStep, ...]
     evidence: float = 0.0
     """The mean log-evidence per grasp: how well the belief predicted each grasp."""
     known: float = 1.0
     """The probability that the member is one the model knows (see :class:`GraspStep`)."""
-    pose: float = 1.0
-    """The probability of :attr:`aoa_deg`'s pose, given the member (see :class:`GraspStep`)."""
 
 
 class RecognitionError(RuntimeError):
@@ -89,9 +78,7 @@ class RecognitionError(RuntimeError):
 
 
 class Recogniser:
-    """Recognise one member from successive grasps; stops when the member is certain and
-    its AoA nearly so (``pose_confidence``: an AoA one grid step off is the usual doubt
-    left when the member is certain, and the AoA is half of what is reported)."""
+    """Recognise one member from successive grasps; stops when the member is certain."""
 
     def __init__(
         self,
@@ -101,18 +88,14 @@ class Recogniser:
         budget: int = 8,
         reachable_shifts_deg: Sequence[float] | None = None,
         seed: int | np.random.SeedSequence = 0,
-        pose_confidence: float = POSE_CONFIDENCE,
     ) -> None:
         if not 0.0 < confidence < 1.0:
             raise InputError(f"confidence must lie in (0, 1), got {confidence}")
-        if not 0.0 <= pose_confidence < 1.0:
-            raise InputError(f"pose confidence must lie in [0, 1), got {pose_confidence}")
         if budget < 1:
             raise InputError(f"the grasp budget must be at least 1, got {budget}")
         self.sensor = sensor
         self.policy = policy
         self.confidence = confidence
-        self.pose_confidence = pose_confidence
         self.budget = budget
         self.seed = seed
         self._reachable = self._check_shifts(reachable_shifts_deg)
@@ -218,11 +201,10 @@ class Recogniser:
         marginal = belief.member_marginal()
         m, a = belief.best()
         conf = float(marginal[m]) * known
-        pose = self.sensor.pose_probability(belief)
         decision_shift: float | None = None
         scores: dict[float, float] = {}
         last = len(self._history) + 1 >= self.budget
-        if conf >= self.confidence and pose >= self.pose_confidence:
+        if conf >= self.confidence:
             self._reason = "confident"
         elif last:
             self._reason = "unknown" if open_set is not None and known < 0.5 else "budget"
@@ -253,7 +235,6 @@ class Recogniser:
                 scores=scores,
                 belief=belief.p.copy(),
                 known=known,
-                pose=pose,
             )
         )
 
@@ -273,5 +254,4 @@ class Recogniser:
             history=tuple(self._history),
             evidence=self.evidence,
             known=self.known,
-            pose=last.pose,
         )

@@ -16,25 +16,6 @@ from trusstouch.skills.model import TactileModel
 LIKELIHOODS = ("votes", "confusion", "gaussian")
 
 
-def pose_orbits(
-    members: tuple[str, ...], aoas_deg: NDArray[np.float64], orders: dict[str, int | None]
-) -> NDArray[np.intp]:
-    """Number the poses of every member on the AoA grid: AoAs a rotation of the member's
-    ``orders`` (symmetry order; None: a circle, one pose) maps onto one another share one."""
-    out = np.zeros((len(members), len(aoas_deg)), dtype=np.intp)
-    first = 0
-    for i, member in enumerate(members):
-        if member not in orders:
-            raise InputError(f"the model records no symmetry for {member}")
-        n = orders[member]
-        period = 360.0 if n is None else 360.0 / n
-        phase = np.round(np.mod(aoas_deg, period), 6) if n is not None else np.zeros(len(aoas_deg))
-        _, pose = np.unique(phase, return_inverse=True)
-        out[i] = first + pose
-        first += int(pose.max()) + 1
-    return out
-
-
 @dataclass
 class SensorModel:
     """``grid_class[m, a]`` is the model's class index of member ``m`` at AoA ``a`` (-1: none).
@@ -54,10 +35,6 @@ class SensorModel:
     aoas_deg: NDArray[np.float64]
     grid_class: NDArray[np.intp]
     likelihood: str = "votes"
-    orbits: NDArray[np.intp] | None = None
-    """``orbits[m, a]``: which pose member ``m`` is in at AoA ``a``, one number per pose
-    (the AoAs its symmetry maps onto one another share it); None for a model trained
-    without its members' symmetry."""
     planning: tuple[NDArray[np.int64], NDArray[np.int32], NDArray[np.float64]] = field(
         init=False, repr=False
     )
@@ -88,18 +65,7 @@ class SensorModel:
         for c, (m, a) in enumerate(zip(model.class_member, model.class_aoa_deg, strict=True)):
             j = int(np.argmin(np.abs(aoa_difference(aoas, a))))
             grid[members.index(str(m)), j] = c
-        orders = model.training.get("symmetry_order")
-        orbits = None if orders is None else pose_orbits(members, aoas, orders)
-        return cls(model, members, aoas, grid, likelihood, orbits)
-
-    def pose_probability(self, belief: Belief) -> float:
-        """The probability of the belief's best member in its best AoA's pose, given that
-        member (1 for a model without the members' symmetry: the AoA is not checked)."""
-        if self.orbits is None:
-            return 1.0
-        m, a = belief.best()
-        row = belief.p[m]
-        return float(row[self.orbits[m] == self.orbits[m, a]].sum() / row.sum())
+        return cls(model, members, aoas, grid, likelihood)
 
     def new_belief(self) -> Belief:
         return Belief(self.members, self.aoas_deg)

@@ -5,19 +5,15 @@ from __future__ import annotations
 import dataclasses
 import json
 import zipfile
-from importlib.resources import files
 from pathlib import Path
 
 import numpy as np
 import pytest
 from sklearn.ensemble import RandomForestClassifier
 
-from trusstouch.skills.catalogue import load_catalogue
 from trusstouch.skills.dataset import Dataset, load_dataset
-from trusstouch.skills.errors import InputError
 from trusstouch.skills.forest import FlatForest, ForestFormatError
 from trusstouch.skills.model import ModelError, TactileModel, train_model
-from trusstouch.skills.sensor_model import SensorModel
 from trusstouch.skills.tactile import Observation, SensorLayout
 
 
@@ -59,26 +55,6 @@ def test_model_classes_stats_and_votes(model: TactileModel, ds: Dataset) -> None
     votes = model.vote_fractions(obs)
     assert votes.shape == (len(model.classes),)
     assert votes.sum() == pytest.approx(1.0)
-
-
-def test_the_model_records_each_members_symmetry_from_the_catalogue(
-    model: TactileModel, ds: Dataset, tmp_path: Path
-) -> None:
-    packaged = load_catalogue()
-    orders = model.training["symmetry_order"]
-    assert set(orders) == set(ds.meta.members)
-    for member, n in orders.items():
-        assert n == packaged.member(member).family.symmetry_order
-    assert orders["SHS50x50x4"] == 4
-    assert orders["L50x50x5"] == 1
-    sensor = SensorModel.of(model)  # the poses the recogniser checks the AoA against
-    assert sensor.orbits is not None
-    assert len(np.unique(sensor.orbits[sensor.members.index("SHS50x50x4")])) == 9
-    text = (files("trusstouch.skills.data") / "catalogue.yaml").read_text()
-    other = tmp_path / "catalogue.yaml"
-    other.write_text(text + "\n# another file\n")
-    with pytest.raises(InputError, match="not the one the data was made with"):
-        train_model(ds, n_trees=5, n_jobs=1, open_set=False, catalogue=load_catalogue(other))
 
 
 def test_round_trip(model: TactileModel, ds: Dataset, tmp_path: Path) -> None:

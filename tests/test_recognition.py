@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from trusstouch.skills.catalogue import aoa_grid, wrap_aoa
+from trusstouch.skills.catalogue import aoa_grid
 from trusstouch.skills.dataset import Dataset, DatasetMeta, load_dataset
 from trusstouch.skills.errors import InputError
 from trusstouch.skills.model import (
@@ -29,7 +29,7 @@ from trusstouch.skills.policies import (
     make_policy,
 )
 from trusstouch.skills.recogniser import Recogniser, RecognitionError
-from trusstouch.skills.sensor_model import SensorModel, pose_orbits
+from trusstouch.skills.sensor_model import SensorModel
 from trusstouch.skills.tactile import Observation, SensorFault, SensorLayout
 from trusstouch.studies.recognition_report import write_recognition_report
 from trusstouch.studies.recognition_study import run_recognition_study
@@ -158,62 +158,6 @@ def test_recogniser_reaches_the_right_answer(synthetic: TactileModel) -> None:
                 assert r.aoa_deg == AOAS[k % 12]
                 assert r.initial_aoa_deg == AOAS[start]
             assert r.grasps <= 3
-
-
-def test_pose_orbits_number_each_pose_once_up_to_the_symmetry() -> None:
-    aoas = aoa_grid(10)
-    orbits = pose_orbits(("L", "SHS", "CHS"), aoas, {"L": 1, "SHS": 4, "CHS": None})
-    assert [len(np.unique(row)) for row in orbits] == [36, 9, 1]
-    assert len(np.unique(orbits)) == 36 + 9 + 1  # no two members share a pose
-    at = {float(a): i for i, a in enumerate(aoas)}
-    assert orbits[1, at[0.0]] == orbits[1, at[90.0]] == orbits[1, at[-90.0]]
-    assert orbits[1, at[0.0]] != orbits[1, at[10.0]]
-    with pytest.raises(InputError, match="no symmetry for L"):
-        pose_orbits(("L",), aoas, {"SHS": 4})
-
-
-def test_the_recogniser_stops_only_once_the_aoa_is_certain_too(synthetic: TactileModel) -> None:
-    """Votes spread evenly over member B's odd AoAs name B but not its AoA; votes for one
-    class name both."""
-    model = dataclasses.replace(
-        synthetic, open_set=None, evidence_floor=None, vote_floor=1e-4, vote_power=1.0
-    )
-    classes = [str(c) for c in model.classes]
-    odd = np.zeros(len(classes))
-    for a in AOAS[1::2]:
-        odd[classes.index(f"B@{a:g}")] = 1.0 / 6
-
-    def recogniser(orders: dict[str, int] | None, **kw: float) -> Recogniser:
-        training = dict(model.training, symmetry_order=orders)
-        sensor = SensorModel.of(dataclasses.replace(model, training=training), aoa_step_deg=30)
-        rec = Recogniser(sensor, InfoGainPolicy(), **kw)
-        rec.start()
-        rec.observe_votes(odd)
-        return rec
-
-    blind = recogniser(None)  # a model that records no symmetry: the member alone decides
-    assert blind.done
-    assert blind.result.reason == "confident"
-    assert blind.result.pose == 1.0
-    same = recogniser({"A": 1, "B": 6})  # B's odd AoAs are one pose: nothing more to tell
-    assert same.done
-    assert same.result.reason == "confident"
-    assert same.result.pose > 0.99
-    checked = recogniser({"A": 1, "B": 1})  # every AoA its own pose: B's needs a grasp more
-    assert not checked.done
-    assert checked.result.confidence > 0.99
-    assert checked.result.pose == pytest.approx(1 / 6, abs=0.01)
-    turned = wrap_aoa(AOAS[3] + (checked.next_shift_deg or 0.0))  # B was at AOAS[3]
-    one = np.zeros(len(classes))
-    one[classes.index(f"B@{turned:g}")] = 1.0
-    checked.observe_votes(one)
-    assert checked.done
-    assert checked.result.reason == "confident"
-    assert checked.result.aoa_deg == turned
-    assert checked.result.pose >= 0.9
-    assert recogniser({"A": 1, "B": 1}, pose_confidence=0.0).done
-    with pytest.raises(InputError, match="pose confidence"):
-        Recogniser(SensorModel.of(model, aoa_step_deg=30), InfoGainPolicy(), pose_confidence=1)
 
 
 def test_recogniser_lifecycle_errors_and_faults(synthetic: TactileModel) -> None:
