@@ -51,6 +51,7 @@ class Outcome:
     climbed: int
     correct: int
     plan_s: list[float]
+    plan_effort: list[int]
     wall_s: float
     safe: bool
 
@@ -77,20 +78,24 @@ def _run(job: tuple[str, str, str, int, str]) -> Outcome:
         members,
         len(steps),
         correct,
-        _per_step(climber),
+        *_per_step(climber),
         wall,
         not check_climber_log(entries),
     )
 
 
-def _per_step(climber: SimClimber) -> list[float]:
-    """Planning wall time per step: a move's, with the shifts and regrasp turns after it."""
-    steps: list[float] = []
+def _per_step(climber: SimClimber) -> tuple[list[float], list[int]]:
+    """Planning's wall time and effort (the arm's) per step: a move's, with the shifts and
+    regrasp turns after it."""
+    walls: list[float] = []
+    efforts: list[int] = []
     for p in climber.plans:
-        if p.kind == "move" or not steps:
-            steps.append(0.0)
-        steps[-1] += p.wall_s
-    return steps
+        if p.kind == "move" or not walls:
+            walls.append(0.0)
+            efforts.append(0)
+        walls[-1] += p.wall_s
+        efforts[-1] += p.effort
+    return walls, efforts
 
 
 def _nodes(tree: dict[str, object]) -> list[dict[str, object]]:
@@ -149,13 +154,15 @@ def main() -> None:
     for group in dict.fromkeys(o.group for o in outcomes):
         mine = [o for o in outcomes if o.group == group]
         plans = np.concatenate([o.plan_s for o in mine]) if mine else np.zeros(0)
+        effort = np.concatenate([o.plan_effort for o in mine]) if mine else np.zeros(0)
         done = sum(o.status == "SUCCESS" for o in mine)
         climbed = sum(o.climbed for o in mine)
         print(
             f"{group}: {done} of {len(mine)} missions complete ({100 * done / len(mine):.0f} %); "
             f"{sum(o.correct for o in mine)} of {climbed} members recognised right; "
             f"planning per member median {np.median(plans):.2f} s, 95th pct "
-            f"{np.percentile(plans, 95):.2f} s, max {plans.max():.2f} s over {plans.size} plans; "
+            f"{np.percentile(plans, 95):.2f} s, max {plans.max():.2f} s over {plans.size} plans "
+            f"(effort median {np.median(effort):.0f}, max {effort.max():.0f}); "
             f"safety rule held in {sum(o.safe for o in mine)} of {len(mine)} logs; "
             f"wall per mission median {np.median([o.wall_s for o in mine]):.0f} s"
         )

@@ -140,6 +140,10 @@ class Arm:
         pose are settled by this alone."""
         self._memory: dict[tuple[object, ...], list[Vec]] = {}
         """Inverse kinematics and straight lines answered, by the whole question."""
+        self.effort = 0
+        """Inverse-kinematics rounds and configuration checks computed so far (answers from
+        memory are free): planning's effort, which unlike wall time a seed reproduces, so
+        that a step's planning budget is counted in it. The two cost about the same."""
 
     def _build(self) -> tuple[int, int]:
         g, cl = self.geometry, self.client
@@ -300,6 +304,7 @@ class Arm:
             q = near if k == 0 else rng.uniform(-self.limits, self.limits)
             self.set_joints(q)
             for _ in range(4):
+                self.effort += 1
                 sol = pb.calculateInverseKinematics(
                     self.body,
                     TIP,
@@ -422,6 +427,7 @@ class Arm:
         return [(links[i], j) for i, j in self.truss.near(boxes, margin)]
 
     def _hits(self, q: Vec, allowed: set[tuple[int, int]]) -> str | None:
+        self.effort += 1
         self.set_joints(q)
         cl = self.client
         for link, j in self._near(self.body, LINKS, CLEARANCE_M):

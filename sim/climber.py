@@ -113,6 +113,8 @@ class PlanRecord:
     """"move" (a step to ``member``), "shift" (along the held member, towards ``member``),
     "turns" (the regrasp turns about ``member``) or "ahead" (whether a turned hold still
     leaves the step to ``member`` a start)."""
+    effort: int = 0
+    """The arm's effort it took (see :attr:`Arm.effort`)."""
 
 
 class SimClimber:
@@ -320,13 +322,13 @@ class SimClimber:
         place, then = self._planned
         if then is None or here == place or (here.member, here.t) != (place.member, place.t):
             return None
-        t0 = time.perf_counter()
+        t0, e0 = time.perf_counter(), self.arm.effort
         ok = self.planner.leaves_next(self.arm.q.copy(), here, self._at(self._root), then)
-        wall = time.perf_counter() - t0
+        wall, effort = time.perf_counter() - t0, self.arm.effort - e0
         back = float(wrap_aoa(place.angle_deg - here.angle_deg))
         reachable = ok or place.angle_deg in self._reachable_ring().route
         why = "" if ok else f"turn {back:+.0f} deg back" if reachable else "no turn back"
-        self.plans.append(PlanRecord(self.names[then[0]], wall, ok, why, "ahead"))
+        self.plans.append(PlanRecord(self.names[then[0]], wall, ok, why, "ahead", effort))
         log.info("turned hold, looking ahead to %s: %s", self.names[then[0]], why or "ok")
         return None if ok or not reachable else back
 
@@ -368,7 +370,7 @@ class SimClimber:
         if asked in self._answered:
             plan = self._answered[asked]
         else:
-            t0 = time.perf_counter()
+            t0, e0 = time.perf_counter(), self.arm.effort
             plan = self.planner.plan_move(
                 self.arm.q.copy(),
                 self._at(self._root),
@@ -380,9 +382,9 @@ class SimClimber:
                 then=then,
             )
             self._answered[asked] = plan
-            wall = time.perf_counter() - t0
+            wall, effort = time.perf_counter() - t0, self.arm.effort - e0
             reason = "" if isinstance(plan, MovePlan) else str(plan)
-            self.plans.append(PlanRecord(name, wall, not reason, reason, kind))
+            self.plans.append(PlanRecord(name, wall, not reason, reason, kind, effort))
             log.info("%s to %s planned in %.2f s: %s", kind, name, wall, reason or "ok")
         if onward and then is not None and isinstance(plan, MovePlan) and not plan.ahead:
             step = f"move to {self.names[index]} at t = {t:.2f}"
@@ -395,12 +397,11 @@ class SimClimber:
         through the turns made there (see :meth:`HoldPlanner.ring_after`)."""
         if self._ring is None:
             here = self._at(1 - self._root)
-            t0 = time.perf_counter()
+            t0, e0 = time.perf_counter(), self.arm.effort
             self._ring = self.planner.ring(self.arm.q.copy(), self._at(self._root), here)
-            wall = time.perf_counter() - t0
-            self.plans.append(
-                PlanRecord(self.names[here.member], wall, bool(self._ring.route), "", "turns")
-            )
+            wall, effort = time.perf_counter() - t0, self.arm.effort - e0
+            ok = bool(self._ring.route)
+            self.plans.append(PlanRecord(self.names[here.member], wall, ok, "", "turns", effort))
         return self._ring
 
     def reroot(self) -> None:

@@ -79,6 +79,12 @@ seeds 2 and 14), one at a time the first search solved 23 of 116 transfers and t
 to fifth 12 of 299: a step that fails its first search is mostly boxed in."""
 TOGETHER = 2
 """Searches' budget that one search towards several holds may spend."""
+STEP_EFFORT = 20_000
+"""The arm's effort (IK rounds and configuration checks, ``Arm.effort``; about 0.2 ms each
+here) after which a step that has failed from one way off its member tries no other and
+looks no wider along the new one. Measured on the benchmark's 90 missions, every plan found
+took at most 23 921, the failed ones up to 40 831 (a failed step and its shift then took
+13 s). Counted, not timed, so that a seed still reproduces a run."""
 BOXED_IN = 6
 """Failed joint-path searches from one backed-off start (over every step planned from it)
 after which it is taken as boxed in: steps from it take straight moves only. A hold whose
@@ -221,8 +227,11 @@ class HoldPlanner:
         planner: str | None = None,
         capacity: LoadCapacity | None = None,
         robot: RobotMass | None = None,
+        step_effort: int = STEP_EFFORT,
     ) -> None:
         self.tower, self.arm, self.gripper, self.rates = tower, arm, gripper, rates
+        self.step_effort = step_effort
+        """The arm's effort a step may spend (see ``STEP_EFFORT``)."""
         self.capacity, self.robot = capacity, robot or RobotMass()
         """With a capacity (a robot that load-tests), holds are weighed by their load."""
         self.seed = seed
@@ -233,6 +242,10 @@ class HoldPlanner:
         self._searched_in_vain = False
         """Whether a search of this step failed (the holds after it are searched together)."""
         self._lookahead_checks = LOOKAHEAD_CHECKS
+        self._effort_end = 0
+        """The arm's effort at which this step's budget is spent."""
+        self._cut = False
+        """Whether the budget ended this step's search (no other way off, no wider look)."""
         self._frames: dict[tuple[int, float], tuple[Vec, Vec]] = {}
         """(member, frame angle) -> the palm's rotation and its offset from the member's
         axis (m)."""
@@ -323,17 +336,33 @@ class HoldPlanner:
         self._searches_left = SEARCHES_PER_STEP
         self._searched_in_vain = False
         self._lookahead_checks = LOOKAHEAD_CHECKS
+        self._effort_end = self.arm.effort + self.step_effort
+        self._cut = False
         with self.arm.kept():
             plan = self._plan_move(q0, root, free, index, t, tolerance, attempt, step, then)
             if (isinstance(plan, MovePlan) and plan.ahead) or tolerance >= WIDE_TOLERANCE:
-                return plan
+                return self._noted(plan)
             if self._searches_left <= 0:
                 return plan  # a wider look could weigh holds but take no path to one
+            if self._spent():
+                self._cut = True
+                return self._noted(plan)
             # No hold near t leaves the next step a start: look further along the member.
             wide = self._plan_move(q0, root, free, index, t, WIDE_TOLERANCE, attempt, step, then)
             if isinstance(wide, MovePlan) and (wide.ahead or not isinstance(plan, MovePlan)):
                 return wide
+            return self._noted(plan)
+
+    def _spent(self) -> bool:
+        """Whether this step has spent its effort budget."""
+        return self.arm.effort >= self._effort_end
+
+    def _noted(self, plan: MovePlan | PlanFailure) -> MovePlan | PlanFailure:
+        """A failure says so when the step's budget cut its search short."""
+        if isinstance(plan, MovePlan) or not self._cut:
             return plan
+        detail = "; ".join(d for d in (plan.detail, "planning budget spent") if d)
+        return dataclasses.replace(plan, detail=detail)
 
     def _plan_move(
         self,
@@ -361,6 +390,9 @@ class HoldPlanner:
             first_failure = first_failure or result
             if result.kind is FailureKind.NO_REACH or self._searches_left <= 0:
                 break  # another way off the old member does not bring the new one nearer
+            if self._spent():
+                self._cut = True
+                break  # no other way off is tried
         if first_failure is None:
             return PlanFailure(FailureKind.NO_RETREAT, name, step)
         return first_failure

@@ -180,6 +180,31 @@ def test_a_tight_tolerance_near_a_node_fails_with_a_typed_reason(
     assert c.state.holding == (True, False)  # a failed plan moves nothing
 
 
+def test_a_steps_planning_is_cut_off_by_its_effort_budget_not_by_the_clock(
+    tower: Tower, world: GraspWorld
+) -> None:
+    # Nothing within 1 % of t = 0.97 on h1.3: the step looks wider along the member, and
+    # with no budget left it does not.
+    efforts, failures = [], []
+    for budget in (None, None, 0):
+        c, _ = _climber(tower, world)
+        try:
+            if budget is not None:
+                c.planner.step_effort = budget
+            before = c.arm.effort
+            plan = c.plan_move(c.names.index("h1.3"), 0.97, 0.01)
+            assert isinstance(plan, PlanFailure)
+            efforts.append(c.arm.effort - before)
+            failures.append(str(plan))
+            assert c.plans[-1].effort == efforts[-1]
+        finally:
+            c.close()
+    assert efforts[0] == efforts[1] > 0  # a seed repeats the effort, unlike the wall time
+    assert "budget" not in failures[0]
+    assert efforts[2] < efforts[0]
+    assert failures[2].endswith("planning budget spent)"), failures[2]
+
+
 def test_a_move_that_must_go_onward_takes_no_hold_that_leaves_the_next_member_out_of_reach(
     climber: tuple[SimClimber, SimClock],
 ) -> None:
