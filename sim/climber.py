@@ -24,9 +24,7 @@ from trusstouch.sim.arm import Arm, ArmGeometry
 from trusstouch.sim.grasp import GraspWorld
 from trusstouch.sim.hold_planner import (
     DEFAULT_TOLERANCE,
-    PLAN_EFFORT,
     REVERSED_SIGNS,
-    STEP_EFFORT,
     WIDE_TOLERANCE,
     FailureKind,
     HoldPlanner,
@@ -176,9 +174,6 @@ class SimClimber:
         self._answered: dict[tuple[Any, ...], MovePlan | PlanFailure] = {}
         """The steps planned since the free gripper last moved, by what they were asked (see
         :meth:`plan_move`)."""
-        self._moves_effort = 0
-        """The arm's effort the moves planned since the free gripper last moved spent: a
-        shift of the hold planned after them gets what is left of ``STEP_EFFORT``."""
         self._tally: dict[Placement, tuple[int, int]] = {}
         """Per hold: its grasps on this climb that were secure (by the rule, and under load
         where the robot load-tests), and all of them."""
@@ -272,7 +267,6 @@ class SimClimber:
             self._planned = (plan.placement, then if plan.ahead else None)
             self._ring = None
             self._answered.clear()
-            self._moves_effort = 0
 
         now = self.clock()
         return TimedRequest(self.clock, now + self.arm.motion_s(self.arm.q, *path), on_done=arrived)
@@ -287,8 +281,7 @@ class SimClimber:
         except KeyError as e:
             return TimedRequest(self.clock, now, error=str(e.args[0]))
         held = self._at(self._root)
-        left = min(PLAN_EFFORT, max(0, STEP_EFFORT - self._moves_effort))
-        plan = self.plan_move(held.member, held.t, WIDE_TOLERANCE, ahead, "shift", effort=left)
+        plan = self.plan_move(held.member, held.t, WIDE_TOLERANCE, ahead, kind="shift")
         if isinstance(plan, PlanFailure):
             return TimedRequest(self.clock, now, error=f"shifting the hold: {plan}")
         return self._moving(free, plan, ahead)
@@ -365,12 +358,10 @@ class SimClimber:
         then: tuple[int, float] | None = None,
         kind: str = "move",
         onward: bool = False,
-        effort: int | None = None,
     ) -> MovePlan | PlanFailure:
         """Plan the free gripper's step to member ``index`` near ``t``, leaving ``then``
-        (member index, t) reachable (with ``onward``, or fail; the robot does not move),
-        within ``effort`` (default the planner's); the planning's wall time, effort and
-        outcome go to :attr:`plans`. The same step asked again
+        (member index, t) reachable (with ``onward``, or fail; the robot does not move); the
+        planning's wall time and outcome go to :attr:`plans`. The same step asked again
         before the robot has moved or grasped (after a refusal for ``onward``, or a shift
         that found no way, say) is answered with the same plan, without planning again."""
         name = self.names[index if then is None or kind == "move" else then[0]]
@@ -389,14 +380,11 @@ class SimClimber:
                 tolerance,
                 attempt=self.grasps,
                 then=then,
-                effort=effort,
             )
             self._answered[asked] = plan
-            wall, spent = time.perf_counter() - t0, self.arm.effort - e0
-            if kind == "move":
-                self._moves_effort += spent
+            wall, effort = time.perf_counter() - t0, self.arm.effort - e0
             reason = "" if isinstance(plan, MovePlan) else str(plan)
-            self.plans.append(PlanRecord(name, wall, not reason, reason, kind, spent))
+            self.plans.append(PlanRecord(name, wall, not reason, reason, kind, effort))
             log.info("%s to %s planned in %.2f s: %s", kind, name, wall, reason or "ok")
         if onward and then is not None and isinstance(plan, MovePlan) and not plan.ahead:
             step = f"move to {self.names[index]} at t = {t:.2f}"

@@ -79,17 +79,12 @@ seeds 2 and 14), one at a time the first search solved 23 of 116 transfers and t
 to fifth 12 of 299: a step that fails its first search is mostly boxed in."""
 TOGETHER = 2
 """Searches' budget that one search towards several holds may spend."""
-PLAN_EFFORT = 20_000
+STEP_EFFORT = 20_000
 """The arm's effort (IK rounds and configuration checks, ``Arm.effort``; about 0.2 ms each
-here) after which a planning that has failed from one way off its member tries no other and
+here) after which a step that has failed from one way off its member tries no other and
 looks no wider along the new one. Measured on the benchmark's 90 missions, every plan found
-took at most 23 921, the failed ones up to 40 831. Counted, not timed, so that a seed still
-reproduces a run."""
-STEP_EFFORT = 36_000
-"""The effort a step's move and the shift of the hold planned after it (when the move found
-no way, or none that leads on) may spend together: the shift gets what the move left, up to
-``PLAN_EFFORT``. On the benchmark's missions a move and a shift that found a way took at
-most 34 522 together; a failed move and its failed shift up to 47 687 (10 s)."""
+took at most 23 921, the failed ones up to 40 831 (a failed step and its shift then took
+13 s). Counted, not timed, so that a seed still reproduces a run."""
 BOXED_IN = 6
 """Failed joint-path searches from one backed-off start (over every step planned from it)
 after which it is taken as boxed in: steps from it take straight moves only. A hold whose
@@ -232,11 +227,11 @@ class HoldPlanner:
         planner: str | None = None,
         capacity: LoadCapacity | None = None,
         robot: RobotMass | None = None,
-        plan_effort: int = PLAN_EFFORT,
+        step_effort: int = STEP_EFFORT,
     ) -> None:
         self.tower, self.arm, self.gripper, self.rates = tower, arm, gripper, rates
-        self.plan_effort = plan_effort
-        """The arm's effort a planning may spend (see ``PLAN_EFFORT``)."""
+        self.step_effort = step_effort
+        """The arm's effort a step may spend (see ``STEP_EFFORT``)."""
         self.capacity, self.robot = capacity, robot or RobotMass()
         """With a capacity (a robot that load-tests), holds are weighed by their load."""
         self.seed = seed
@@ -333,17 +328,15 @@ class HoldPlanner:
         tolerance: float = DEFAULT_TOLERANCE,
         attempt: int = 0,
         then: tuple[int, float] | None = None,
-        effort: int | None = None,
     ) -> MovePlan | PlanFailure:
         """The best hold on member ``index`` near ``t`` and the path there from ``q0``;
-        ``then`` (member, t) is the step after, which the hold should leave reachable;
-        ``effort`` is the planning's budget (default :attr:`plan_effort`)."""
+        ``then`` (member, t) is the step after, which the hold should leave reachable."""
         step = f"move to {self.name(index)} at t = {t:.2f}"
         # Shared by every way off, the wider look below and (checks) the look-aheads.
         self._searches_left = SEARCHES_PER_STEP
         self._searched_in_vain = False
         self._lookahead_checks = LOOKAHEAD_CHECKS
-        self._effort_end = self.arm.effort + (self.plan_effort if effort is None else effort)
+        self._effort_end = self.arm.effort + self.step_effort
         self._cut = False
         with self.arm.kept():
             plan = self._plan_move(q0, root, free, index, t, tolerance, attempt, step, then)

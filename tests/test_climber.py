@@ -6,7 +6,6 @@ from __future__ import annotations
 from collections.abc import Iterator
 from itertools import islice, pairwise
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
@@ -15,9 +14,7 @@ from trusstouch.sim.arm import _PAIR_A, _PAIR_B, Arm, Pose, _segment_gap
 from trusstouch.sim.climber import ClimberFaults, SimClimber
 from trusstouch.sim.grasp import GraspWorld
 from trusstouch.sim.hold_planner import (
-    PLAN_EFFORT,
     REVERSED_SIGNS,
-    STEP_EFFORT,
     FailureKind,
     MovePlan,
     Placement,
@@ -193,7 +190,7 @@ def test_a_steps_planning_is_cut_off_by_its_effort_budget_not_by_the_clock(
         c, _ = _climber(tower, world)
         try:
             if budget is not None:
-                c.planner.plan_effort = budget
+                c.planner.step_effort = budget
             before = c.arm.effort
             plan = c.plan_move(c.names.index("h1.3"), 0.97, 0.01)
             assert isinstance(plan, PlanFailure)
@@ -206,26 +203,6 @@ def test_a_steps_planning_is_cut_off_by_its_effort_budget_not_by_the_clock(
     assert "budget" not in failures[0]
     assert efforts[2] < efforts[0]
     assert failures[2].endswith("planning budget spent)"), failures[2]
-
-
-def test_a_shift_of_the_hold_gets_what_the_failed_move_left_of_the_steps_budget(
-    climber: tuple[SimClimber, SimClock], monkeypatch: pytest.MonkeyPatch
-) -> None:
-    c, clock = climber
-    failed = _finish(c.move_free("h1.3", 0.97, tolerance=0.01), clock)
-    assert failed.state is RequestState.FAILED
-    spent = c.plans[-1].effort
-    given: list[int | None] = []
-    plan_move = c.planner.plan_move
-
-    def planned_within(*args: Any, **kwargs: Any) -> Any:
-        given.append(kwargs.get("effort"))
-        return plan_move(*args, **kwargs)
-
-    monkeypatch.setattr(c.planner, "plan_move", planned_within)
-    _finish(c.shift_hold("h1.3", 0.97), clock)
-    assert given == [min(PLAN_EFFORT, STEP_EFFORT - spent)]
-    assert c.plans[-1].kind == "shift"
 
 
 def test_a_move_that_must_go_onward_takes_no_hold_that_leaves_the_next_member_out_of_reach(
