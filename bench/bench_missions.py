@@ -54,6 +54,8 @@ class Outcome:
     plan_effort: list[int]
     wall_s: float
     safe: bool
+    calls: list[tuple[str, str, bool, float, int]]
+    """Every planning: kind, member, whether it found a plan, wall time, effort."""
 
 
 def _run(job: tuple[str, str, str, int, str]) -> Outcome:
@@ -81,6 +83,7 @@ def _run(job: tuple[str, str, str, int, str]) -> Outcome:
         *_per_step(climber),
         wall,
         not check_climber_log(entries),
+        [(p.kind, p.member, p.ok, p.wall_s, p.effort) for p in climber.plans],
     )
 
 
