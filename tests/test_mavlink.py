@@ -461,7 +461,7 @@ def test_heartbeats_stay_at_1_hz_during_a_mission(make_link: MakeLink) -> None:
     listener.start()
     longest, deadline = 0.0, time.monotonic() + 20
     try:
-        while time.monotonic() < deadline and (longest < 2.5 or len(beats) < 3):
+        while time.monotonic() < deadline and (longest < 2.5 or len(beats) < 4):
             started = time.monotonic()
             ground_link.step()
             longest = max(longest, time.monotonic() - started)
@@ -470,7 +470,9 @@ def test_heartbeats_stay_at_1_hz_during_a_mission(make_link: MakeLink) -> None:
         listener.join()
         gcs.close()
     assert longest >= 2.5
-    gaps = [b - a for a, b in itertools.pairwise(beats)]
+    # The first beat may have waited in the socket until the listener started: its time
+    # is the listener's, not its arrival's.
+    gaps = [b - a for a, b in itertools.pairwise(beats[1:])]
     assert len(gaps) >= 2
     assert all(0.8 <= g <= 1.2 for g in gaps), gaps
 
