@@ -396,9 +396,7 @@ class Arm:
             self.probe, pose.position.tolist(), quaternion(pose.rotation), physicsClientId=cl
         )
         for _, j in self._near(self.probe, (-1,), CLEARANCE_M):
-            if j not in members and pb.getClosestPoints(
-                self.probe, self.truss.bodies[j], CLEARANCE_M, physicsClientId=cl
-            ):
+            if j not in members and self.truss.touches(self.probe, -1, j, CLEARANCE_M):
                 return False
         return True
 
@@ -429,14 +427,8 @@ class Arm:
     def _hits(self, q: Vec, allowed: set[tuple[int, int]]) -> str | None:
         self.effort += 1
         self.set_joints(q)
-        cl = self.client
         for link, j in self._near(self.body, LINKS, CLEARANCE_M):
-            if (link, j) in allowed:
-                continue
-            body = self.truss.bodies[j]
-            if pb.getClosestPoints(
-                self.body, body, CLEARANCE_M, linkIndexA=link, physicsClientId=cl
-            ):
+            if (link, j) not in allowed and self.truss.touches(self.body, link, j, CLEARANCE_M):
                 return f"{_link_name(link)} hits {self.truss.tower.members[j].name}"
         return self._self_hit()
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,16 +48,52 @@ def triangulate(ring: np.ndarray) -> list[tuple[int, int, int]]:
     return out
 
 
+def convex_pieces(ring: np.ndarray) -> list[np.ndarray]:
+    """Convex polygons that together are exactly the simple counter-clockwise ``ring``:
+    its triangulation, neighbours merged while the merge stays convex (Hertel-Mehlhorn).
+    Bullet measures convex shapes far faster than a triangle mesh."""
+    pieces = [list(t) for t in triangulate(ring)]
+    merged = True
+    while merged:
+        merged = False
+        for a, b in itertools.combinations(range(len(pieces)), 2):
+            joined = _joined(pieces[a], pieces[b])
+            if joined is not None and is_convex(ring[joined]):
+                pieces[a] = joined
+                del pieces[b]
+                merged = True
+                break
+    return [ring[p] for p in pieces]
+
+
+def _joined(p: list[int], q: list[int]) -> list[int] | None:
+    """The polygon of vertex indices ``p`` and ``q`` (both counter-clockwise) make across
+    an edge they share, or None when they share none."""
+    n, m = len(p), len(q)
+    for k in range(n):
+        i, j = p[k], p[(k + 1) % n]
+        for s in range(m):
+            if q[s] == j and q[(s + 1) % m] == i:
+                return [p[(k + 1 + r) % n] for r in range(n)] + [
+                    q[(s + 2 + r) % m] for r in range(m - 2)
+                ]
+    return None
+
+
+def prism(ring_m: np.ndarray, length_m: float) -> list[list[float]]:
+    """The corners of ``ring_m`` (metres) extruded along z, centred: a convex prism's
+    vertices when the ring is convex."""
+    half = length_m / 2
+    return [[float(x), float(y), z] for z in (-half, half) for x, y in ring_m]
+
+
 def member_mesh(
     section: Section, length_m: float = MEMBER_LENGTH_M
 ) -> tuple[list[list[float]], list[int]]:
     """The section's outer ring extruded along z and capped (metres, centred)."""
     ring = section.outer * MM
     n = len(ring)
-    half = length_m / 2
-    vertices = [[float(x), float(y), -half] for x, y in ring] + [
-        [float(x), float(y), half] for x, y in ring
-    ]
+    vertices = prism(ring, length_m)
     indices: list[int] = []
     for i in range(n):
         j = (i + 1) % n

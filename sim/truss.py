@@ -28,7 +28,7 @@ from pydantic import (
     field_validator,
 )
 
-from trusstouch.sim.bodies import member_mesh
+from trusstouch.sim.bodies import MM, convex_pieces, is_convex, member_mesh, prism
 from trusstouch.skills.catalogue import Catalogue, Member, wrap_aoa
 from trusstouch.skills.files import read_description
 from trusstouch.skills.schema import SchemaError, Strict, expect_schema, read_yaml, validate
@@ -223,6 +223,10 @@ def quaternion(frame: NDArray[np.float64]) -> list[float]:
 
 Box = tuple[Sequence[float], Sequence[float]]
 """An axis-aligned box's lowest and highest corners, as Bullet gives them."""
+BAND_M = 1e-4
+"""Distances this near a query's threshold are asked of a member's mesh: Bullet's distances
+to the convex pieces and to the mesh's triangles differ by up to 8 um (measured), and the
+mesh is the member's shape that answers."""
 
 
 class TrussWorld:
@@ -232,7 +236,14 @@ class TrussWorld:
         self.tower = tower
         self.client = pb.connect(pb.DIRECT)
         self.bodies: list[int] = []
+        """The members as triangle meshes (their surfaces), in the tower's order."""
+        self._hulls: list[int] = []
+        """Each member's convex hull: nothing near it, nothing near the member."""
+        self._pieces: list[int | None] = []
+        """Each member as convex pieces (one body, a link a piece), None where the section
+        is convex and the hull is the member."""
         for tm in tower.members:
+            ring = tm.member.section.outer * MM
             vertices, indices = member_mesh(tm.member.section, tm.length_m)
             col = pb.createCollisionShape(
                 pb.GEOM_MESH,
@@ -251,12 +262,67 @@ class TrussWorld:
                 physicsClientId=self.client,
             )
             self.bodies.append(int(body))
+            self._hulls.append(self._static(tm, [prism(ring, tm.length_m)]))
+            pieces = (
+                None if is_convex(ring) else [prism(p, tm.length_m) for p in convex_pieces(ring)]
+            )
+            self._pieces.append(None if pieces is None else self._static(tm, pieces))
         pb.performCollisionDetection(physicsClientId=self.client)  # fills the broadphase
         boxes = [pb.getAABB(b, physicsClientId=self.client) for b in self.bodies]
         self.box_lo = np.asarray([b[0] for b in boxes], dtype=np.float64).reshape(-1, 3)
         self.box_hi = np.asarray([b[1] for b in boxes], dtype=np.float64).reshape(-1, 3)
         """The members' bounding boxes (they never move), for the arm's broadphase."""
         self._boxes = list(zip(self.box_lo.tolist(), self.box_hi.tolist(), strict=True))
+
+    def _static(self, tm: TrussMember, prisms: list[list[list[float]]]) -> int:
+        """A static body placed as member ``tm``, of the convex ``prisms`` (its vertices in
+        the member's frame): the first the base, each other a link fixed to it."""
+        cl = self.client
+        shapes = [
+            pb.createCollisionShape(pb.GEOM_MESH, vertices=v, physicsClientId=cl) for v in prisms
+        ]
+        n = len(shapes) - 1
+        mid = (tm.start + tm.end) / 2
+        return int(
+            pb.createMultiBody(
+                0.0,
+                shapes[0],
+                -1,
+                mid.tolist(),
+                quaternion(tm.section_frame()),
+                linkMasses=[0.0] * n,
+                linkCollisionShapeIndices=shapes[1:],
+                linkVisualShapeIndices=[-1] * n,
+                linkPositions=[[0.0, 0.0, 0.0]] * n,
+                linkOrientations=[[0.0, 0.0, 0.0, 1.0]] * n,
+                linkInertialFramePositions=[[0.0, 0.0, 0.0]] * n,
+                linkInertialFrameOrientations=[[0.0, 0.0, 0.0, 1.0]] * n,
+                linkParentIndices=[0] * n,
+                linkJointTypes=[pb.JOINT_FIXED] * n,
+                linkJointAxis=[[0.0, 0.0, 1.0]] * n,
+                physicsClientId=cl,
+            )
+        )
+
+    def touches(self, body: int, link: int, j: int, within: float) -> bool:
+        """Whether ``link`` of ``body`` comes within ``within`` of member ``j``'s mesh.
+        Asked of the convex hull first (most links near a member's box are nowhere near
+        the member), then of its convex pieces; the mesh itself, slow where a link is in it,
+        answers only a distance within ``BAND_M`` of ``within``."""
+        cl = self.client
+        reach = within + BAND_M
+        points = pb.getClosestPoints(
+            body, self._hulls[j], reach, linkIndexA=link, physicsClientId=cl
+        )
+        pieces = self._pieces[j]
+        if points and pieces is not None:
+            points = pb.getClosestPoints(body, pieces, reach, linkIndexA=link, physicsClientId=cl)
+        if not points:
+            return False
+        if min(c[8] for c in points) < within - BAND_M:
+            return True
+        mesh = self.bodies[j]
+        return bool(pb.getClosestPoints(body, mesh, within, linkIndexA=link, physicsClientId=cl))
 
     def near(self, boxes: Sequence[Box], margin: float) -> list[tuple[int, int]]:
         """The (box, member) pairs, box by box and members in order, whose bounding boxes

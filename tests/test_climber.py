@@ -8,9 +8,11 @@ from itertools import islice, pairwise
 from pathlib import Path
 
 import numpy as np
+import pybullet as pb
 import pytest
 
-from trusstouch.sim.arm import _PAIR_A, _PAIR_B, Arm, Pose, _segment_gap
+from trusstouch.sim.arm import _PAIR_A, _PAIR_B, CLEARANCE_M, LINKS, Arm, Pose, _segment_gap
+from trusstouch.sim.bodies import convex_pieces, is_convex
 from trusstouch.sim.climber import ClimberFaults, SimClimber
 from trusstouch.sim.grasp import GraspWorld
 from trusstouch.sim.hold_planner import (
@@ -105,6 +107,35 @@ def test_the_self_collision_check_agrees_with_every_pair_measured(arm: Arm) -> N
         verdicts.append(every)
         assert (arm._self_hit() is not None) == every
     assert 0 < sum(verdicts) < len(verdicts)  # both kinds of pose were checked
+
+
+def test_the_members_convex_pieces_answer_as_their_meshes(arm: Arm) -> None:
+    """Every profile's convex pieces are exactly its section, and a link near a member
+    touches it by the fast test exactly when it touches its mesh."""
+    for tm in {tm.member.id: tm for tm in arm.truss.tower.members}.values():
+        ring = tm.member.section.outer
+        pieces = convex_pieces(ring)
+        assert all(is_convex(p) for p in pieces)
+        assert sum(_area(p) for p in pieces) == pytest.approx(_area(ring), rel=1e-9)
+        assert (len(pieces) == 1) == is_convex(ring)
+    cl, truss = arm.client, arm.truss
+    arm.set_root(Pose(truss.tower.members[0].point(0.5), np.eye(3)))
+    rng = np.random.default_rng(2)
+    verdicts = []
+    for _ in range(150):
+        arm.set_joints(rng.uniform(-arm.limits, arm.limits) * rng.uniform(0.2, 1.0))
+        for link, j in arm._near(arm.body, LINKS, CLEARANCE_M):
+            mesh = pb.getClosestPoints(
+                arm.body, truss.bodies[j], CLEARANCE_M, linkIndexA=link, physicsClientId=cl
+            )
+            verdicts.append(bool(mesh))
+            assert truss.touches(arm.body, link, j, CLEARANCE_M) == bool(mesh)
+    assert 0 < sum(verdicts) < len(verdicts)  # both kinds of pair were checked
+
+
+def _area(ring: np.ndarray) -> float:
+    x, y = ring[:, 0], ring[:, 1]
+    return float(abs(x @ np.roll(y, -1) - y @ np.roll(x, -1)) / 2)
 
 
 def test_the_same_question_is_answered_from_memory(arm: Arm) -> None:
