@@ -3,7 +3,8 @@ mission end to end, on one core. Prints; asserts nothing.
 
     python bench/bench_climb.py [--dataset set3.parquet]
 
-- a collision query of one arm pose: through Bullet's broadphase, and against every member;
+- a collision query of one arm pose: through Bullet's broadphase (members as convex hulls
+  and pieces), the same on the members' meshes alone, and against every member;
 - inverse kinematics of one pose (8 seeded starts, collision-checked);
 - the mission: wall time per climbing step (planning, recognition, the secure hold),
   simulated time, ticks and the grasps spent.
@@ -21,7 +22,7 @@ from bench_data import set3_dataset
 
 from trusstouch.bt.missions import load_mission
 from trusstouch.cli.compose import run_mission
-from trusstouch.sim.arm import CLEARANCE_M, Arm
+from trusstouch.sim.arm import CLEARANCE_M, LINKS, Arm
 from trusstouch.sim.climber import SimClimber
 from trusstouch.sim.grasp import GraspWorld
 from trusstouch.sim.gripper_description import load_gripper
@@ -42,6 +43,18 @@ def every_member(arm: Arm, q: np.ndarray, allowed: set[tuple[int, int]]) -> bool
         for c in pb.getClosestPoints(arm.body, body, CLEARANCE_M, physicsClientId=arm.client):
             if (int(c[3]), j) not in allowed:
                 return True
+    return arm._self_hit() is not None
+
+
+def meshes_only(arm: Arm, q: np.ndarray, allowed: set[tuple[int, int]]) -> bool:
+    """The broadphase's pairs asked of the members' triangle meshes alone (the query before
+    the convex hulls and pieces, for the ratio)."""
+    arm.set_joints(q)
+    for link, j in arm._near(arm.body, LINKS, CLEARANCE_M):
+        if (link, j) not in allowed and pb.getClosestPoints(
+            arm.body, arm.truss.bodies[j], CLEARANCE_M, linkIndexA=link, physicsClientId=arm.client
+        ):
+            return True
     return arm._self_hit() is not None
 
 
@@ -71,9 +84,12 @@ def main() -> None:
         it = iter(poses * 10)
         broad = timed(lambda: arm.collision(next(it), allowed), 400)
         it = iter(poses * 10)
+        meshes = timed(lambda: meshes_only(arm, next(it), allowed), 400)
+        it = iter(poses * 10)
         full = timed(lambda: every_member(arm, next(it), allowed), 400)
         print(
-            f"collision query of one pose: broadphase {broad * 1e3:.3f} ms, every member "
+            f"collision query of one pose: broadphase {broad * 1e3:.3f} ms, broadphase on the "
+            f"meshes alone {meshes * 1e3:.3f} ms ({meshes / broad:.1f}x), every member "
             f"{full * 1e3:.3f} ms ({full / broad:.1f}x)"
         )
         target = climber.planner.pose(Placement(4, 0.3, 90.0))

@@ -237,13 +237,7 @@ class TrussWorld:
         self.client = pb.connect(pb.DIRECT)
         self.bodies: list[int] = []
         """The members as triangle meshes (their surfaces), in the tower's order."""
-        self._hulls: list[int] = []
-        """Each member's convex hull: nothing near it, nothing near the member."""
-        self._pieces: list[int | None] = []
-        """Each member as convex pieces (one body, a link a piece), None where the section
-        is convex and the hull is the member."""
         for tm in tower.members:
-            ring = tm.member.section.outer * MM
             vertices, indices = member_mesh(tm.member.section, tm.length_m)
             col = pb.createCollisionShape(
                 pb.GEOM_MESH,
@@ -252,35 +246,44 @@ class TrussWorld:
                 flags=pb.GEOM_FORCE_CONCAVE_TRIMESH,
                 physicsClientId=self.client,
             )
-            mid = (tm.start + tm.end) / 2
-            body = pb.createMultiBody(
-                0.0,
-                col,
-                -1,
-                mid.tolist(),
-                quaternion(tm.section_frame()),
-                physicsClientId=self.client,
-            )
-            self.bodies.append(int(body))
-            self._hulls.append(self._static(tm, [prism(ring, tm.length_m)]))
-            pieces = (
-                None if is_convex(ring) else [prism(p, tm.length_m) for p in convex_pieces(ring)]
-            )
-            self._pieces.append(None if pieces is None else self._static(tm, pieces))
+            self.bodies.append(self._placed(tm, [col]))
         pb.performCollisionDetection(physicsClientId=self.client)  # fills the broadphase
         boxes = [pb.getAABB(b, physicsClientId=self.client) for b in self.bodies]
         self.box_lo = np.asarray([b[0] for b in boxes], dtype=np.float64).reshape(-1, 3)
         self.box_hi = np.asarray([b[1] for b in boxes], dtype=np.float64).reshape(-1, 3)
         """The members' bounding boxes (they never move), for the arm's broadphase."""
         self._boxes = list(zip(self.box_lo.tolist(), self.box_hi.tolist(), strict=True))
+        # Made after the broadphase is filled: Bullet would otherwise collide each piece with
+        # the mesh it lies in (1.6 s for a tower of 40 members).
+        outlines: dict[str, list[NDArray[np.float64]] | None] = {}
+        self._hulls: list[int] = []
+        """Each member's convex hull: nothing near it, nothing near the member."""
+        self._pieces: list[int | None] = []
+        """Each member as convex pieces (one body, a link a piece), None where the section
+        is convex and the hull is the member."""
+        for tm in tower.members:
+            ring = tm.member.section.outer * MM
+            if tm.member.id not in outlines:
+                outlines[tm.member.id] = None if is_convex(ring) else convex_pieces(ring)
+            pieces = outlines[tm.member.id]
+            self._hulls.append(self._convex(tm, [ring]))
+            self._pieces.append(None if pieces is None else self._convex(tm, pieces))
 
-    def _static(self, tm: TrussMember, prisms: list[list[list[float]]]) -> int:
-        """A static body placed as member ``tm``, of the convex ``prisms`` (its vertices in
-        the member's frame): the first the base, each other a link fixed to it."""
+    def _convex(self, tm: TrussMember, rings: list[NDArray[np.float64]]) -> int:
+        """A body placed as member ``tm`` of the convex outlines ``rings`` (metres) extruded
+        along it."""
         cl = self.client
         shapes = [
-            pb.createCollisionShape(pb.GEOM_MESH, vertices=v, physicsClientId=cl) for v in prisms
+            pb.createCollisionShape(
+                pb.GEOM_MESH, vertices=prism(r, tm.length_m), physicsClientId=cl
+            )
+            for r in rings
         ]
+        return self._placed(tm, shapes)
+
+    def _placed(self, tm: TrussMember, shapes: list[int]) -> int:
+        """A static body placed as member ``tm`` (its section frame at its middle) of the
+        collision ``shapes``: the first the base, each other a link fixed to it."""
         n = len(shapes) - 1
         mid = (tm.start + tm.end) / 2
         return int(
@@ -300,7 +303,7 @@ class TrussWorld:
                 linkParentIndices=[0] * n,
                 linkJointTypes=[pb.JOINT_FIXED] * n,
                 linkJointAxis=[[0.0, 0.0, 1.0]] * n,
-                physicsClientId=cl,
+                physicsClientId=self.client,
             )
         )
 
