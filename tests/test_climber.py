@@ -109,28 +109,35 @@ def test_the_self_collision_check_agrees_with_every_pair_measured(arm: Arm) -> N
     assert 0 < sum(verdicts) < len(verdicts)  # both kinds of pose were checked
 
 
-def test_the_members_convex_pieces_answer_as_their_meshes(arm: Arm) -> None:
+def test_the_members_convex_pieces_answer_as_their_meshes(catalogue: Catalogue) -> None:
     """Every profile's convex pieces are exactly its section, and a link near a member
-    touches it by the fast test exactly when it touches its mesh."""
-    for tm in {tm.member.id: tm for tm in arm.truss.tower.members}.values():
-        ring = tm.member.section.outer
+    touches it by the fast test exactly when it touches its mesh (on the default tower: an
+    angle, tees, a channel, an I-beam, a hollow section)."""
+    for member in catalogue.members.values():
+        ring = member.section.outer
         pieces = convex_pieces(ring)
         assert all(is_convex(p) for p in pieces)
         assert sum(_area(p) for p in pieces) == pytest.approx(_area(ring), rel=1e-9)
         assert (len(pieces) == 1) == is_convex(ring)
-    cl, truss = arm.client, arm.truss
-    arm.set_root(Pose(truss.tower.members[0].point(0.5), np.eye(3)))
-    rng = np.random.default_rng(2)
-    verdicts = []
-    for _ in range(150):
-        arm.set_joints(rng.uniform(-arm.limits, arm.limits) * rng.uniform(0.2, 1.0))
-        for link, j in arm._near(arm.body, LINKS, CLEARANCE_M):
-            mesh = pb.getClosestPoints(
-                arm.body, truss.bodies[j], CLEARANCE_M, linkIndexA=link, physicsClientId=cl
-            )
-            verdicts.append(bool(mesh))
-            assert truss.touches(arm.body, link, j, CLEARANCE_M) == bool(mesh)
-    assert 0 < sum(verdicts) < len(verdicts)  # both kinds of pair were checked
+    truss = TrussWorld(load_tower(catalogue))
+    try:
+        arm, cl = Arm(truss), truss.client
+        rng = np.random.default_rng(2)
+        verdicts: dict[str, list[bool]] = {}
+        for root in truss.tower.members[::3]:
+            arm.set_root(Pose(root.point(0.5), root.approach(0.0)))
+            for _ in range(20):
+                arm.set_joints(rng.uniform(-arm.limits, arm.limits) * rng.uniform(0.2, 1.0))
+                for link, j in arm._near(arm.body, LINKS, CLEARANCE_M):
+                    mesh = pb.getClosestPoints(
+                        arm.body, truss.bodies[j], CLEARANCE_M, linkIndexA=link, physicsClientId=cl
+                    )
+                    verdicts.setdefault(truss.tower.members[j].member.id, []).append(bool(mesh))
+                    assert truss.touches(arm.body, link, j, CLEARANCE_M) == bool(mesh)
+    finally:
+        truss.close()
+    assert {"IPE80", "UPN80", "T60x60x7", "L65x65x7", "SHS50x50x4"} <= verdicts.keys()
+    assert all(0 < sum(v) < len(v) for v in verdicts.values())  # both kinds of pair, each
 
 
 def _area(ring: np.ndarray) -> float:
