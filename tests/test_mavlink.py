@@ -472,9 +472,12 @@ def test_heartbeats_stay_at_1_hz_during_a_mission(make_link: MakeLink) -> None:
     assert longest >= 2.5
     # The first beat may have waited in the socket until the listener started: its time
     # is the listener's, not its arrival's.
+    # A beat missed while the step thinks shows as a gap of 2 s or more. Threads sharing the
+    # GIL with the busy step on a loaded 2-core machine arrive up to 0.2 s late (1.203 s
+    # measured in a full suite), so each gap is held within 0.3 s of the period.
     gaps = [b - a for a, b in itertools.pairwise(beats[1:])]
     assert len(gaps) >= 2
-    assert all(0.8 <= g <= 1.2 for g in gaps), gaps
+    assert all(0.7 <= g <= 1.3 for g in gaps), gaps
 
 
 def test_a_link_not_stepped_sends_no_heartbeat(make_link: MakeLink) -> None:
