@@ -30,6 +30,7 @@ from trusstouch.sim.truss import Tower, TrussWorld, load_tower
 from trusstouch.skills.catalogue import Catalogue, wrap_aoa
 from trusstouch.skills.climbing_safety import secure_grasp
 from trusstouch.skills.gripper_interface import RequestState, TimedRequest
+from trusstouch.skills.sections import Section
 
 TOWER = Path(__file__).parent / "data" / "small_tower.yaml"
 START = ("leg0", 0.15, 180.0)
@@ -117,7 +118,8 @@ def test_the_members_convex_pieces_answer_as_their_meshes(catalogue: Catalogue) 
         ring = member.section.outer
         pieces = convex_pieces(ring)
         assert all(is_convex(p) for p in pieces)
-        assert sum(_area(p) for p in pieces) == pytest.approx(_area(ring), rel=1e-9)
+        area = sum(Section(p).area_mm2 for p in pieces)
+        assert area == pytest.approx(Section(ring).area_mm2, rel=1e-9)  # the outline, solid
         assert (len(pieces) == 1) == is_convex(ring)
     truss = TrussWorld(load_tower(catalogue))
     try:
@@ -138,11 +140,6 @@ def test_the_members_convex_pieces_answer_as_their_meshes(catalogue: Catalogue) 
         truss.close()
     assert {"IPE80", "UPN80", "T60x60x7", "L65x65x7", "SHS50x50x4"} <= verdicts.keys()
     assert all(0 < sum(v) < len(v) for v in verdicts.values())  # both kinds of pair, each
-
-
-def _area(ring: np.ndarray) -> float:
-    x, y = ring[:, 0], ring[:, 1]
-    return float(abs(x @ np.roll(y, -1) - y @ np.roll(x, -1)) / 2)
 
 
 def test_the_same_question_is_answered_from_memory(arm: Arm) -> None:
