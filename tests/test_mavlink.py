@@ -435,7 +435,7 @@ def test_udpout_serves_the_ground_station_it_sends_to(make_link: MakeLink) -> No
 def test_heartbeats_stay_at_1_hz_during_a_mission(make_link: MakeLink) -> None:
     """One step of the mission computes for 2.5 s, holding the interpreter as planning a
     move does (the tower mission's took up to 6.7 s): a ground station still sees the
-    heartbeat at 1 Hz (± 0.2 s)."""
+    heartbeat at 1 Hz, no beat missed."""
     ticks = itertools.count()
 
     def think() -> None:
@@ -472,12 +472,13 @@ def test_heartbeats_stay_at_1_hz_during_a_mission(make_link: MakeLink) -> None:
     assert longest >= 2.5
     # The first beat may have waited in the socket until the listener started: its time
     # is the listener's, not its arrival's.
-    # A beat missed while the step thinks shows as a gap of 2 s or more. Threads sharing the
-    # GIL with the busy step on a loaded 2-core machine arrive up to 0.2 s late (1.203 s
-    # measured in a full suite), so each gap is held within 0.3 s of the period.
+    # A beat missed while the step thinks shows as a gap of 2 s or more, a doubled one as a
+    # gap near 0. The listener shares the GIL with the busy step, so on a loaded 2-core
+    # machine it reads a beat late (up to 0.32 s measured in CI): each gap is held within
+    # half a period of the period, which tells a late beat from a missed or doubled one.
     gaps = [b - a for a, b in itertools.pairwise(beats[1:])]
     assert len(gaps) >= 2
-    assert all(0.7 <= g <= 1.3 for g in gaps), gaps
+    assert all(0.5 < g < 1.5 for g in gaps), gaps
 
 
 def test_a_link_not_stepped_sends_no_heartbeat(make_link: MakeLink) -> None:
