@@ -1,7 +1,7 @@
 """How often climbing missions complete, and what planning costs. Prints; asserts nothing.
 
     python bench/bench_missions.py [--model set3.model] [--seeds 50] [--generated 40]
-                                   [--workers 2] [--out bench-missions]
+                                   [--workers 1] [--out bench-missions]
                                    [--only "seed 2" "tower 4" ...]
 
 Without ``--model``, set 3 is collected (10 grasps a pair) and a model trained on it.
@@ -12,8 +12,10 @@ Without ``--model``, set 3 is collected (10 grasps a pair) and a model trained o
 
 and for each group: missions complete, members recognised correctly (against the
 simulator's truth), the planning wall time per member (median, 95th percentile, worst) and
-the safety rule checked from each run's JSONL log. Runs go to ``--workers`` processes;
-``--only`` runs just the missions of those labels (as printed), to reproduce them.
+the safety rule checked from each run's JSONL log. Runs go to ``--workers`` processes, one
+by default: a mission alone on the machine, as the robot runs one. Two halve the wall time
+but time each mission beside another (its planning took x 1.31 on the 2 cores, for the same
+plans). ``--only`` runs just the missions of those labels (as printed), to reproduce them.
 """
 
 from __future__ import annotations
@@ -130,7 +132,7 @@ def main() -> None:
     p.add_argument("--model", type=Path, help="model file (default: train one on set 3)")
     p.add_argument("--seeds", type=int, default=50)
     p.add_argument("--generated", type=int, default=40)
-    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--workers", type=int, default=1)
     p.add_argument("--out", type=Path, default=Path("bench-missions"))
     p.add_argument("--only", nargs="+", metavar="LABEL", help='e.g. "seed 2" "tower 4"')
     args = p.parse_args()
