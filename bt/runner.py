@@ -250,8 +250,6 @@ class MissionRun:
         self.reader = reader("Mission run", [self.key(k) for k in (*FAILURES, *WATCHED)])
         self.tree = py_trees.trees.BehaviourTree(self.root)
         self.changes = StatusChanges()
-        if sinks:
-            self.tree.add_visitor(self.changes)
         self.tree.setup(clock=clock, model=model, **drivers)
         self.ticks = 0
         self.climber: Climber | None = drivers.get("climber")
@@ -280,7 +278,7 @@ class MissionRun:
         if self.clock() - self.start >= self.max_s:
             self.root.stop(Status.INVALID)
             return self._finish("RUNNING", f"ran out of time ({self.max_s:.0f} s)")
-        self.tree.tick()
+        self._tick_tree()
         self.ticks += 1
         self._log()
         for monitor in self.monitors:
@@ -291,6 +289,15 @@ class MissionRun:
             failure = next(filter(None, (read(self.reader, self.key(k)) for k in FAILURES)), None)
             return self._finish("FAILURE", str(failure or self.root.feedback_message))
         return None
+
+    def _tick_tree(self) -> None:
+        """Tick the root once, the log's visitor seeing each node the tick visits.
+        (``BehaviourTree.tick`` also walks the whole tree after every tick, for visitors that
+        want every node, which the runner has none of: 1560 behaviours on a generated
+        tower's route, after each of its thousands of ticks.)"""
+        for node in self.root.tick():
+            if self.sinks:
+                node.visit(self.changes)
 
     def abort(self, reason: str) -> RunResult:
         """Preempt the tree (every running leaf cancels its request) and end ABORTED."""
