@@ -143,7 +143,8 @@ class Arm:
         self.effort = 0
         """Inverse-kinematics rounds and configuration checks computed so far (answers from
         memory are free): planning's effort, which unlike wall time a seed reproduces, so
-        that a step's planning budget is counted in it. The two cost about the same."""
+        that a step's planning budget is counted in it. Each counts one, though a round costs
+        about twice a check (0.26 ms against 0.12 ms about the default tower)."""
 
     def _build(self) -> tuple[int, int]:
         g, cl = self.geometry, self.client

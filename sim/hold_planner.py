@@ -80,11 +80,12 @@ to fifth 12 of 299: a step that fails its first search is mostly boxed in."""
 TOGETHER = 2
 """Searches' budget that one search towards several holds may spend."""
 STEP_EFFORT = 20_000
-"""The arm's effort (IK rounds and configuration checks, ``Arm.effort``; about 0.2 ms each
-here) after which a step that has failed from one way off its member tries no other and
-looks no wider along the new one. Measured on the benchmark's 90 missions, every plan found
-took at most 23 921, the failed ones up to 40 831 (a failed step and its shift then took
-13 s). Counted, not timed, so that a seed still reproduces a run."""
+"""The arm's effort (IK rounds and configuration checks, ``Arm.effort``; 0.19 ms each on
+average in the benchmark's largest steps, one mission at a time) after which a step that
+has failed from one way off its member tries no other and looks no wider along the new one.
+Measured on the benchmark's 90 missions, every plan found took at most 23 921, the failed
+ones up to 40 831 (a failed step and its shift then took 13 s). Counted, not timed, so that
+a seed still reproduces a run."""
 BOXED_IN = 6
 """Failed joint-path searches from one backed-off start (over every step planned from it)
 after which it is taken as boxed in: steps from it take straight moves only. A hold whose
