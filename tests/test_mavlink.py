@@ -12,7 +12,6 @@ import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -32,6 +31,7 @@ from trusstouch.drivers.mavlink_link import (
     CMD_MISSION_START,
     CMD_PAUSE_CONTINUE,
     CMD_RECOGNISE,
+    HEARTBEAT_S,
     GroundLink,
     mav,
     signing_clock,
@@ -432,6 +432,36 @@ def test_udpout_serves_the_ground_station_it_sends_to(make_link: MakeLink) -> No
             make_link(device=device)
 
 
+HEARTBEAT_LISTENER = """
+import socket, sys, time
+from pymavlink.dialects.v20 import common
+sock = socket.socket(fileno=int(sys.argv[1]))
+sock.setblocking(False)
+try:
+    while sock.recv(65535):  # what came before the listener: read late, not timed
+        pass
+except BlockingIOError:
+    pass
+sock.settimeout(0.05)
+parser = common.MAVLink(None)
+parser.robust_parsing = True
+print("ready", flush=True)
+while True:
+    try:
+        data = sock.recv(65535)
+    except TimeoutError:
+        continue
+    now = time.monotonic()
+    for msg in parser.parse_buffer(data) or []:
+        if msg.get_type() == "HEARTBEAT":
+            print(now, flush=True)
+"""
+"""A ground station's ear in a process of its own (as a ground station is): it reads the
+station's socket and prints when each HEARTBEAT arrives, on the machine's monotonic clock.
+In the test's own process the reader would share the interpreter with the busy step and
+read beats late (up to 0.58 s seen in CI)."""
+
+
 def test_heartbeats_stay_at_1_hz_during_a_mission(make_link: MakeLink) -> None:
     """One step of the mission computes for 2.5 s, holding the interpreter as planning a
     move does (the tower mission's took up to 6.7 s): a ground station still sees the
@@ -448,37 +478,36 @@ def test_heartbeats_stay_at_1_hz_during_a_mission(make_link: MakeLink) -> None:
     gcs = _gcs(port)
     _heartbeat(gcs)
     ground_link.step()  # the heartbeat: accepted
-    beats: list[float] = []
-    stop = threading.Event()
-
-    def listen() -> None:
-        while not stop.is_set():
-            if gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=0.05) is not None:
-                beats.append(time.monotonic())
-
-    _command(gcs, CMD_MISSION_START, confirmation=1)
-    listener = threading.Thread(target=listen)
-    listener.start()
-    longest, deadline = 0.0, time.monotonic() + 20
+    fd = gcs.port.fileno()
+    ear = subprocess.Popen(
+        [sys.executable, "-c", HEARTBEAT_LISTENER, str(fd)],
+        pass_fds=[fd],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
-        while time.monotonic() < deadline and (longest < 2.5 or len(beats) < 4):
+        assert ear.stdout is not None
+        assert ear.stdout.readline().strip() == "ready"
+        _command(gcs, CMD_MISSION_START, confirmation=1)
+        longest, begun = 0.0, time.monotonic()
+        while time.monotonic() < begun + 20 and (longest < 2.5 or time.monotonic() < begun + 6):
             started = time.monotonic()
             ground_link.step()
             longest = max(longest, time.monotonic() - started)
     finally:
-        stop.set()
-        listener.join()
+        ear.terminate()
+        out, _ = ear.communicate(timeout=10)
         gcs.close()
     assert longest >= 2.5
-    # The first beat may have waited in the socket until the listener started: its time
-    # is the listener's, not its arrival's.
-    # A beat missed while the step thinks shows as a gap of 2 s or more, a doubled one as a
-    # gap near 0. The listener shares the GIL with the busy step, so on a loaded 2-core
-    # machine it reads a beat late (up to 0.32 s measured in CI): each gap is held within
-    # half a period of the period, which tells a late beat from a missed or doubled one.
-    gaps = [b - a for a, b in itertools.pairwise(beats[1:])]
-    assert len(gaps) >= 2
-    assert all(0.5 < g < 1.5 for g in gaps), gaps
+    beats = [float(line) for line in out.split()]
+    assert len(beats) >= 4, beats
+    # The link keeps a 1 Hz schedule: a beat sent late (its thread shares the interpreter
+    # with the busy step) is followed by one on time. So each beat is held to the schedule
+    # the earliest one sets: a missed beat would put every later one a whole period off it,
+    # a doubled one every earlier one.
+    offsets = [b - k * HEARTBEAT_S for k, b in enumerate(beats)]
+    late = [round(o - min(offsets), 3) for o in offsets]
+    assert max(late) < 0.75 * HEARTBEAT_S, (late, beats)
 
 
 def test_a_link_not_stepped_sends_no_heartbeat(make_link: MakeLink) -> None:
